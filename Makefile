@@ -1,0 +1,34 @@
+# Every target creates .venv on first use and installs the project into it, so on a fresh
+# machine `make run` and `make test` are the whole quick start.
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: setup run test bench lint clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml Makefile
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (the ROS 2 Jazzy wheels need CPython 3.11); set PYTHON=..." >&2; exit 1; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
+	$(PY) -m pip install --quiet -e '.[dev]' 2>&1 | grep -v '^WARNING: Location' || true
+	$(PY) -c 'import rclpy, numpy, scipy, mcap, gra_plant' || { echo 'error: installing the project into $(VENV) failed' >&2; exit 1; }
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(VENV)/bin/gra-sil model
+
+test: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks bringup
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/run_all.py
+
+lint: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks bringup
+
+clean:
+	rm -rf $(VENV) build .pytest_cache

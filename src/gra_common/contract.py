@@ -1,0 +1,76 @@
+"""The shared signal contract: topic names, vector layouts and fault-kind codes.
+
+Every vector exchanged between nodes (and every row of the monolithic loop's output) starts
+with ``[k, t]``: the step index and the simulated time in seconds.  The field names that follow
+are defined here once; the ROS nodes put them into ``layout.dim[0].label`` so a bag explains
+itself, and the monolithic loop stores them under ``<key>:fields`` in its ``.npz``.
+
+All values are SI: radians, rad/s, metres, m/s, m/s^2, newton-metres.  ``n_z`` is in g.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+NAMESPACE = "/gra"
+HEADER: tuple[str, ...] = ("k", "t")
+SURFACES: tuple[str, ...] = ("roa", "ria", "re")
+
+#: Codes of the fault kinds of Table 1 as carried in ``/gra/faults/truth``.
+FAULT_KINDS: dict[str, int] = {"none": 0, "lip": 1, "loe": 2, "ofc_liquid": 3, "ofc_solid": 4}
+
+SENSOR_FIELDS: tuple[str, ...] = (
+    "z", "theta", "q", "alpha", "a_z", "n_z", "z_wing", "theta_wing", "a_z_wing", "alpha_nose",
+)
+LOAD_FIELDS: tuple[str, ...] = ("rbm", "rtm")
+GUST_FIELDS: tuple[str, ...] = ("w_g", "w_g_dot")
+DEFLECTION_FIELDS: tuple[str, ...] = SURFACES + tuple(f"{s}_rate" for s in SURFACES)
+FAULT_TRUTH_FIELDS: tuple[str, ...] = tuple(
+    f"{s}_{q}" for s in SURFACES for q in ("kind", "l", "fa")
+)
+FAULT_ESTIMATE_FIELDS: tuple[str, ...] = tuple(f"l_hat_{s}" for s in SURFACES) + tuple(
+    f"fa_hat_{s}" for s in SURFACES
+)
+COMMAND_FIELDS: tuple[str, ...] = SURFACES
+REFERENCE_FIELDS: tuple[str, ...] = ("theta_m", "q_m", "alpha_m", "theta_r", "alpha_r")
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the contract: its ROS name and the fields after ``[k, t]``.
+
+    ``fields`` is ``None`` for the two topics whose layout depends on the model (the true and
+    the estimated state); their names come from the model's ``state_names``.
+    """
+
+    name: str
+    fields: tuple[str, ...] | None
+
+    @property
+    def key(self) -> str:
+        """The name without the namespace, e.g. ``plant/loads`` (the ``.npz`` key)."""
+        return self.name[len(NAMESPACE) + 1 :]
+
+    def columns(self, state_names: tuple[str, ...] | None = None) -> tuple[str, ...]:
+        """Full column names including the ``k, t`` header."""
+        fields = self.fields if self.fields is not None else state_names
+        if fields is None:
+            raise ValueError(f"topic {self.name} needs the model's state names for its layout")
+        return HEADER + tuple(fields)
+
+
+SENSORS = Topic(f"{NAMESPACE}/plant/sensors", SENSOR_FIELDS)
+LOADS = Topic(f"{NAMESPACE}/plant/loads", LOAD_FIELDS)
+STATE = Topic(f"{NAMESPACE}/plant/state", None)
+GUST = Topic(f"{NAMESPACE}/plant/gust", GUST_FIELDS)
+DEFLECTION = Topic(f"{NAMESPACE}/actuators/deflection", DEFLECTION_FIELDS)
+FAULT_TRUTH = Topic(f"{NAMESPACE}/faults/truth", FAULT_TRUTH_FIELDS)
+OBSERVER_STATE = Topic(f"{NAMESPACE}/observer/state", None)
+OBSERVER_FAULTS = Topic(f"{NAMESPACE}/observer/faults", FAULT_ESTIMATE_FIELDS)
+COMMAND = Topic(f"{NAMESPACE}/controller/command", COMMAND_FIELDS)
+REFERENCE = Topic(f"{NAMESPACE}/controller/reference", REFERENCE_FIELDS)
+
+TOPICS: tuple[Topic, ...] = (
+    SENSORS, LOADS, STATE, GUST, DEFLECTION, FAULT_TRUTH, OBSERVER_STATE, OBSERVER_FAULTS,
+    COMMAND, REFERENCE,
+)
