@@ -21,6 +21,7 @@ import yaml
 from gra_common.contract import FAULT_KINDS, SENSOR_FIELDS, SURFACES
 from gra_common.units import UnitError, parse_quantity
 
+#: Bundled scenarios (the project is installed editable, so the source tree is at hand).
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "bringup" / "scenarios"
 
 #: Default white sensor-noise standard deviations (SI), one per Table 3 sensor.  Chosen as
