@@ -162,7 +162,8 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         Naming the offending key, e.g. ``faults[0].kind: must be one of [...]``.
     """
     if not isinstance(data, dict):
-        raise ScenarioError(f"{source}: a scenario must be a YAML mapping, got {type(data).__name__}")
+        kind = type(data).__name__
+        raise ScenarioError(f"{source}: a scenario must be a YAML mapping, got {kind}")
     unknown = set(data) - _TOP_KEYS
     if unknown:
         raise ScenarioError(f"{source}: unknown key(s) {sorted(unknown)}")
@@ -191,7 +192,8 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         scale = _number(noise.get("scale", 1.0), "noise.scale", minimum=0.0)
         for key, val in (noise.get("std") or {}).items():
             if key not in std:
-                raise ScenarioError(f"noise.std.{key}: unknown sensor (known: {list(SENSOR_FIELDS)})")
+                known = list(SENSOR_FIELDS)
+                raise ScenarioError(f"noise.std.{key}: unknown sensor (known: {known})")
             std[key] = _number(val, f"noise.std.{key}", minimum=0.0)
         std = {k: v * scale for k, v in std.items()}
     else:

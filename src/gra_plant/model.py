@@ -138,7 +138,9 @@ class StateSpaceModel:
         if B.shape[0] != n:
             raise ModelError(f"matrix 'B' has {B.shape[0]} rows but 'A' has {n} states")
         if Bg.shape != (n, 1):
-            raise ModelError(f"matrix 'Bg' must have shape ({n}, 1) (one gust input), got {Bg.shape}")
+            raise ModelError(
+                f"matrix 'Bg' must have shape ({n}, 1) (one gust input), got {Bg.shape}"
+            )
         if C.shape[1] != n:
             raise ModelError(f"matrix 'C' has {C.shape[1]} columns but 'A' has {n} states")
         p = C.shape[0]

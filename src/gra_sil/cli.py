@@ -31,6 +31,24 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from gra_common.scenario import load_scenario
+    from gra_sil.loop import run
+
+    scenario = load_scenario(args.scenario).with_overrides(rate=args.rate, duration=args.duration)
+    result = run(scenario, controller=args.controller)
+    loads = result.arrays["plant/loads"]
+    print(
+        f"{scenario.name} / {args.controller}: {scenario.n_steps} steps at {scenario.rate:g} Hz "
+        f"in {result.wall_time:.2f} s ({scenario.n_steps / result.wall_time:,.0f} steps/s); "
+        f"peak |RBM| {abs(loads[:, 2]).max() / 1e3:.1f} kN*m, peak |RTM| "
+        f"{abs(loads[:, 3]).max() / 1e3:.1f} kN*m"
+    )
+    if args.out:
+        print(f"wrote {result.save(args.out)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gra-sil",
@@ -43,6 +61,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--matrices", help="load a user's model (.npz or .mat) instead of building one")
     p.add_argument("--export", metavar="FILE.npz", help="write A, B, Bg, C, Dg and names")
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("simulate", help="run a scenario in-process (no ROS), the reference loop")
+    p.add_argument("scenario", help="scenario YAML or bundled name (normal, loe, lip, ofc, ...)")
+    p.add_argument("--controller", choices=("ftc", "sof", "ol"), default="ftc")
+    p.add_argument("--rate", type=float, help="step rate in Hz (default: the scenario's)")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--out", metavar="RUN.npz", help="write every signal, one array per topic")
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 
