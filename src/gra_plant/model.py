@@ -36,6 +36,8 @@ class ModelError(ValueError):
 
 
 def _as_matrix(name: str, value: Any) -> np.ndarray:
+    if np.iscomplexobj(value):
+        raise ModelError(f"matrix {name!r} is complex; a real state-space model is required")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -268,7 +270,13 @@ class StateSpaceModel:
         if "meta_json" in arrays:
             import json
 
-            meta.update(json.loads(str(np.asarray(arrays["meta_json"]).item())))
+            try:
+                extra = json.loads(str(np.asarray(arrays["meta_json"]).item()))
+            except (ValueError, TypeError) as exc:
+                raise ModelError(f"{source}: entry 'meta_json' is not valid JSON ({exc})") from None
+            if not isinstance(extra, dict):
+                raise ModelError(f"{source}: entry 'meta_json' must hold a JSON object")
+            meta.update(extra)
         try:
             return cls(**kwargs, meta=meta)
         except ModelError as exc:

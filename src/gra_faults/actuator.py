@@ -1,0 +1,161 @@
+"""Healthy control-surface servo: first-order lag with rate limit and position saturation.
+
+Each of the three symmetric surfaces (roa, ria, re) is driven by a servo modelled as
+
+.. math::
+
+    \\dot\\delta_h = \\mathrm{clip}\\big(\\omega_a (u_c - \\delta_h), \\pm \\dot\\delta_{max}\\big),
+    \\qquad |\\delta_h| \\le \\delta_{max}
+
+with the command u_c held over each step (zero-order hold).  The paper gives the limits
+(Section 5: +-30 deg and +-80 deg/s); the lag is this project's choice (see
+:class:`ActuatorParams`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from gra_common.units import UnitError, parse_quantity
+
+
+class ActuatorError(ValueError):
+    """An actuator parameter or servo argument is invalid; the message names it."""
+
+
+@dataclass(frozen=True)
+class ActuatorParams:
+    """Servo parameters shared by the three surfaces (SI; unit strings such as "80deg/s" ok).
+
+    Parameters
+    ----------
+    bandwidth_hz : float
+        Servo bandwidth f_a (Hz); the lag is ``omega_a = 2 pi f_a``.  The default 8 Hz
+        (time constant 20 ms) is typical of the electro-hydraulic surface actuators used for
+        gust-load alleviation: fast enough for the short-period and first wing-bending modes,
+        slow next to the 200 Hz step rate.
+    max_deflection : float
+        Position saturation (rad), default 30 deg (paper, Section 5).
+    max_rate : float
+        Rate limit (rad/s), default 80 deg/s (paper, Section 5).
+
+    Raises
+    ------
+    ActuatorError
+        If a value is not a positive finite number (the message names the field).
+    """
+
+    bandwidth_hz: float = 8.0
+    max_deflection: float = math.radians(30.0)
+    max_rate: float = math.radians(80.0)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            raw = getattr(self, f.name)
+            try:
+                value = parse_quantity(raw, f.name)
+            except UnitError as exc:
+                raise ActuatorError(str(exc)) from None
+            if value <= 0.0:
+                raise ActuatorError(f"{f.name} must be > 0, got {raw!r}")
+            object.__setattr__(self, f.name, value)
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> ActuatorParams:
+        """Build from a scenario's ``actuator`` section; unknown keys raise ActuatorError."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ActuatorError(f"actuator: unknown key(s) {unknown} (known: {sorted(known)})")
+        return cls(**values)
+
+    @property
+    def omega(self) -> float:
+        """Servo lag omega_a = 2 pi bandwidth_hz (rad/s)."""
+        return 2.0 * math.pi * self.bandwidth_hz
+
+
+def servo_step(
+    delta: np.ndarray, command: np.ndarray, params: ActuatorParams, dt: float
+) -> np.ndarray:
+    """Exact response of the rate-limited, saturated lag over one step of held command.
+
+    With error ``e = u_c - delta`` and ``e* = max_rate / omega`` (the error below which the
+    lag is slower than the rate limit), the motion over ``dt`` is:
+
+    * ``|e| <= e*``: linear lag, ``delta <- u_c + (delta - u_c) exp(-omega dt)``;
+    * otherwise the surface moves at the rate limit for ``t1 = (|e| - e*) / max_rate``; if
+      ``t1 >= dt`` the step change is ``max_rate dt`` (the step change is thus never above
+      the rate limit), else the remaining ``dt - t1`` follows the lag from error ``e*``.
+
+    This is the exact piecewise solution, so the rate limit holds in discrete time without a
+    separate clip, and a step that leaves the rate limit mid-way is not over- or under-shot.
+    The motion is monotone toward ``u_c``, so clipping the end point to ``+-max_deflection``
+    is the exact saturated response (a command beyond the stop parks the surface on it).
+
+    Parameters
+    ----------
+    delta, command : ndarray
+        Current servo positions and held commands (rad), same shape.
+    params : ActuatorParams
+    dt : float
+        Step (s), > 0.
+
+    Returns
+    -------
+    ndarray
+        Positions at the end of the step (rad).
+    """
+    delta = np.asarray(delta, dtype=float)
+    command = np.asarray(command, dtype=float)
+    if delta.shape != command.shape:
+        raise ActuatorError(f"delta shape {delta.shape} differs from command {command.shape}")
+    dt = _step(dt)
+    w, rate, stop = params.omega, params.max_rate, params.max_deflection
+    # Three surfaces: scalar arithmetic is several times faster than numpy on 3-vectors.
+    out = [
+        min(max(d + _lag_change(u - d, w, rate, dt), -stop), stop)
+        for d, u in zip(delta.ravel().tolist(), command.ravel().tolist(), strict=True)
+    ]
+    return np.array(out).reshape(delta.shape)
+
+
+def _lag_change(err: float, w: float, rate: float, dt: float) -> float:
+    """Travel over ``dt`` of the rate-limited lag from error ``err`` (see :func:`servo_step`)."""
+    mag = abs(err)
+    e_star = rate / w
+    if mag <= e_star:
+        return -err * math.expm1(-w * dt)
+    t1 = (mag - e_star) / rate
+    travel = rate * dt if t1 >= dt else (mag - e_star) - e_star * math.expm1(-w * (dt - t1))
+    return math.copysign(travel, err)
+
+
+def follow_target(
+    previous: np.ndarray, target: np.ndarray, params: ActuatorParams, dt: float
+) -> np.ndarray:
+    """Physical surface position after a step toward ``target``, within the hard limits.
+
+    ``delta_k = clip(delta_{k-1} + clip(target - delta_{k-1}, +-max_rate dt), +-max_deflection)``:
+    whatever a fault asks for (a lock value, an oscillation), the surface can move no faster
+    than the rate limit and no further than the stops.
+    """
+    previous = np.asarray(previous, dtype=float)
+    step = params.max_rate * _step(dt)
+    moved = previous + np.clip(np.asarray(target, dtype=float) - previous, -step, step)
+    return np.clip(moved, -params.max_deflection, params.max_deflection)
+
+
+def _step(dt: float) -> float:
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        raise ActuatorError(f"dt must be a positive number of seconds, got {dt!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise ActuatorError(f"dt must be a positive finite step in seconds, got {dt!r}")
+    return value
