@@ -9,12 +9,15 @@ STAMP  := $(VENV)/.installed-stamp
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml Makefile
+IFACE_SRCS := $(shell find src/gra_interfaces -type f) scripts/build_interfaces.sh
+
+$(STAMP): pyproject.toml Makefile $(IFACE_SRCS)
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (the ROS 2 Jazzy wheels need CPython 3.11); set PYTHON=..." >&2; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
 	$(PY) -m pip install --quiet -e '.[dev]' 2>&1 | grep -v '^WARNING: Location' || true
 	$(PY) -c 'import rclpy, numpy, scipy, mcap, gra_plant' || { echo 'error: installing the project into $(VENV) failed' >&2; exit 1; }
+	bash scripts/build_interfaces.sh $(VENV)
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -74,3 +74,34 @@ TOPICS: tuple[Topic, ...] = (
     SENSORS, LOADS, STATE, GUST, DEFLECTION, FAULT_TRUTH, OBSERVER_STATE, OBSERVER_FAULTS,
     COMMAND, REFERENCE,
 )
+
+#: The four nodes of the graph, each its own process.
+NODES: tuple[str, ...] = ("plant", "faults", "observer", "controller")
+#: Who publishes each data topic, and which nodes consume it (the recorder takes every topic).
+PUBLISHER: dict[Topic, str] = {
+    SENSORS: "plant", LOADS: "plant", STATE: "plant", GUST: "plant",
+    DEFLECTION: "faults", FAULT_TRUTH: "faults",
+    OBSERVER_STATE: "observer", OBSERVER_FAULTS: "observer",
+    COMMAND: "controller", REFERENCE: "controller",
+}
+CONSUMERS: dict[Topic, tuple[str, ...]] = {
+    SENSORS: ("observer", "controller"), DEFLECTION: ("plant",), COMMAND: ("faults", "observer"),
+    OBSERVER_STATE: ("controller",), OBSERVER_FAULTS: ("controller",),
+}
+
+CLOCK_TOPIC = "/clock"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+READY_TOPIC = f"{NAMESPACE}/ready"
+FAULT_EVENTS_TOPIC = f"{NAMESPACE}/faults/events"
+INJECT_SERVICE = f"{NAMESPACE}/faults/inject"
+STATUS_SERVICE = f"{NAMESPACE}/faults/status"
+
+
+def published_by(node: str) -> tuple[Topic, ...]:
+    """Data topics a node publishes."""
+    return tuple(t for t, n in PUBLISHER.items() if n == node)
+
+
+def consumed_by(node: str) -> tuple[Topic, ...]:
+    """Data topics a node subscribes to."""
+    return tuple(t for t, ns in CONSUMERS.items() if node in ns)

@@ -1,0 +1,264 @@
+"""Float64MultiArray packing, the QoS profiles of every gra-sil topic, and rclpy fast paths.
+
+Every vector of the topic contract (:mod:`gra_common.contract`) travels as a
+``std_msgs/msg/Float64MultiArray`` with exactly one layout dimension: ``label`` holds the
+comma-separated column names (``k,t,...``), ``size`` and ``stride`` their count, and
+``data_offset`` is 0. A bag or a ``ros2 topic echo`` therefore explains itself.
+
+QoS profiles are defined once, here:
+
+* :data:`DATA_QOS` for the data topics: reliable, **keep-all**, volatile. In lockstep no step
+  may be lost; with keep-last a slow subscriber (the recorder) would silently lose the oldest
+  unacknowledged samples once ``depth`` of them queue up, while keep-all makes the publisher wait
+  for acknowledgements instead (back-pressure), and if the middleware's resource limits are ever
+  exhausted ``publish`` fails loudly rather than dropping data.
+* :data:`CLOCK_QOS` for ``/clock``: reliable, keep-all, volatile, so the recorder sees every tick;
+  rclpy's own time source subscribes best-effort with depth 1, which a reliable writer serves.
+* :data:`DIAGNOSTICS_QOS` for ``/diagnostics``: reliable, keep-last 100, volatile (the
+  ``diagnostic_updater`` convention is reliable keep-last; a lost report is not a lost step).
+* :data:`EVENTS_QOS` for ``/gra/faults/events``: reliable, keep-last 1000, transient-local, so a
+  recorder that joins late still receives every earlier fault request.
+* :data:`LATCHED_QOS` for static information published once: reliable, keep-last 1,
+  transient-local.
+
+Fast paths measured on this bench (DESIGN.md, appendix):
+
+* create nodes with :data:`FAST_NODE_KWARGS` (``start_parameter_services=False,
+  enable_rosout=False``): fewer DDS entities, faster start and less discovery traffic;
+* drive nodes with ``spin_once`` loops (:func:`spin_until`) on a single-threaded executor, or
+  ``rclpy.experimental.EventsExecutor.spin_once``; never ``EventsExecutor.spin()`` (busy-loops and
+  misses timers) nor the multi-threaded executor (much slower);
+* wait for a service response with :func:`call_service` (a ``spin_once`` loop, ~0.3 ms) rather
+  than ``spin_until_future_complete`` (7-11 ms).
+
+rclpy and std_msgs are imported at module level: this module is for nodes and bag code only.
+"""
+
+from __future__ import annotations
+
+import array
+import functools
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+from gra_common.contract import (
+    CLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    FAULT_EVENTS_TOPIC,
+    HEADER,
+    READY_TOPIC,
+    TOPICS,
+)
+
+#: Keyword arguments for ``rclpy.node.Node`` that make nodes lighter and faster.
+FAST_NODE_KWARGS: dict[str, bool] = {"start_parameter_services": False, "enable_rosout": False}
+
+DATA_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1000,  # ignored under keep-all; kept so tools printing depth show a sane value
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+DIAGNOSTICS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+EVENTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+_TOPIC_QOS: dict[str, QoSProfile] = {t.name: DATA_QOS for t in TOPICS}
+_TOPIC_QOS.update(
+    {
+        CLOCK_TOPIC: CLOCK_QOS,
+        DIAGNOSTICS_TOPIC: DIAGNOSTICS_QOS,
+        FAULT_EVENTS_TOPIC: EVENTS_QOS,
+        READY_TOPIC: LATCHED_QOS,
+    }
+)
+
+
+class PackError(ValueError):
+    """Field names and values do not form a valid contract vector."""
+
+
+def qos_for_topic(topic: str) -> QoSProfile:
+    """The QoS profile publishers and the recorder use on ``topic``.
+
+    Raises
+    ------
+    PackError
+        If the topic is not part of the contract (other static-information topics take
+        :data:`LATCHED_QOS` explicitly).
+    """
+    try:
+        return _TOPIC_QOS[topic]
+    except KeyError:
+        raise PackError(f"no QoS profile is defined for topic {topic!r}") from None
+
+
+def _check_fields(fields: Sequence[str]) -> tuple[str, ...]:
+    names = tuple(fields)
+    if names[: len(HEADER)] != HEADER:
+        raise PackError(f"fields must start with {HEADER}, got {names[:2]}")
+    for name in names:
+        if not isinstance(name, str) or not name or "," in name or name != name.strip():
+            raise PackError(f"field name {name!r} must be a non-empty string without commas")
+    if len(set(names)) != len(names):
+        raise PackError(f"duplicate field names in {names}")
+    return names
+
+
+class Packer:
+    """Packs vectors of one fixed column layout, reusing the layout object on every call.
+
+    ``Packer(fields).pack(values)`` is what a node calls at every step; it validates the
+    layout once, at construction, and every message shares its layout object, which must
+    therefore not be modified.
+    """
+
+    def __init__(self, fields: Sequence[str]) -> None:
+        self.fields = _check_fields(fields)
+        n = len(self.fields)
+        dim = MultiArrayDimension(label=",".join(self.fields), size=n, stride=n)
+        self._layout = MultiArrayLayout(dim=[dim], data_offset=0)
+
+    def pack(self, values: np.ndarray | Sequence[float]) -> Float64MultiArray:
+        """A message whose data are ``values`` (length ``len(fields)``, cast to float64)."""
+        vec = np.ascontiguousarray(values, dtype="<f8")
+        if vec.shape != (len(self.fields),):
+            raise PackError(
+                f"values of shape {vec.shape} do not match {len(self.fields)} fields "
+                f"({','.join(self.fields[:4])},...)"
+            )
+        msg = Float64MultiArray()
+        msg.layout = self._layout
+        data = array.array("d")
+        data.frombytes(vec.tobytes())
+        msg.data = data
+        return msg
+
+
+def pack(fields: tuple[str, ...], values: np.ndarray) -> Float64MultiArray:
+    """Pack one contract vector into a ``Float64MultiArray``.
+
+    Parameters
+    ----------
+    fields : tuple of str
+        All column names, starting with ``'k', 't'``.
+    values : ndarray, shape (len(fields),)
+
+    Returns
+    -------
+    Float64MultiArray
+        ``layout.dim == [label=','.join(fields), size=stride=len(fields)]``, ``data = values``.
+        Messages packed with the same fields share one (read-only) layout object.
+
+    Raises
+    ------
+    PackError
+        If the names are malformed or the shapes disagree.
+    """
+    return _packer(tuple(fields)).pack(values)
+
+
+@functools.lru_cache(maxsize=128)
+def _packer(fields: tuple[str, ...]) -> Packer:
+    return Packer(fields)
+
+
+def unpack(msg: Any) -> tuple[tuple[str, ...], np.ndarray]:
+    """Field names and values of a contract ``Float64MultiArray``.
+
+    Raises
+    ------
+    PackError
+        If the layout has no dimension, a non-zero ``data_offset``, or a label whose field
+        count differs from ``size`` or from the data length.
+    """
+    dims = msg.layout.dim
+    if len(dims) < 1:
+        raise PackError("Float64MultiArray has no layout dimension to carry the field names")
+    if msg.layout.data_offset != 0:
+        raise PackError(f"unsupported layout data_offset {msg.layout.data_offset}")
+    fields = tuple(dims[0].label.split(",")) if dims[0].label else ()
+    values = np.array(msg.data, dtype=np.float64)
+    if len(fields) != dims[0].size or len(fields) != values.size:
+        raise PackError(
+            f"label lists {len(fields)} fields but size is {dims[0].size} "
+            f"and there are {values.size} values"
+        )
+    return fields, values
+
+
+def spin_until(
+    node: Any,
+    done: Callable[[], bool],
+    timeout_s: float,
+    *,
+    executor: Any = None,
+    poll_s: float = 0.01,
+) -> bool:
+    """Run ``spin_once`` on ``node`` (or ``executor``) until ``done()`` or the timeout.
+
+    Returns
+    -------
+    bool
+        ``done()`` at exit: False means the timeout expired first.
+    """
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return done()
+        if executor is not None:
+            executor.spin_once(timeout_sec=min(poll_s, remaining))
+        else:
+            rclpy.spin_once(node, timeout_sec=min(poll_s, remaining))
+    return True
+
+
+def call_service(
+    node: Any, client: Any, request: Any, timeout_s: float = 5.0, *, executor: Any = None
+) -> Any:
+    """Call a service and wait for its response with a ``spin_once`` loop.
+
+    Waits for the server first (within the same timeout).
+
+    Raises
+    ------
+    TimeoutError
+        If the server does not appear or answer within ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    if not spin_until(node, client.service_is_ready, timeout_s, executor=executor):
+        raise TimeoutError(f"service {client.srv_name} not available after {timeout_s} s")
+    future = client.call_async(request)
+    left = max(0.0, deadline - time.monotonic())
+    if not spin_until(node, future.done, left, executor=executor):
+        client.remove_pending_request(future)
+        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout_s} s")
+    return future.result()

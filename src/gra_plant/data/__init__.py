@@ -1,0 +1,1 @@
+"""Packaged aircraft configuration data."""

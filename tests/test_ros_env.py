@@ -1,0 +1,149 @@
+"""Tests of the per-run ROS environment: domain-id validation, leasing and environment copies."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from gra_common.ros_env import (
+    DEFAULT_DOMAIN_RANGE,
+    DomainError,
+    DomainLease,
+    domain_ports,
+    isolated_env,
+    pick_domain_id,
+    validate_domain_id,
+)
+
+
+@pytest.fixture
+def lock_dir(tmp_path):
+    """A private lock directory, so these tests neither block nor are blocked by real runs."""
+    return tmp_path / "domains"
+
+
+def test_isolated_env_sets_the_isolation_variables_without_touching_the_base():
+    base = {"PATH": "/usr/bin", "ROS_LOCALHOST_ONLY": "1", "RMW_IMPLEMENTATION": "rmw_x"}
+    env = isolated_env(17, base)
+    assert env["ROS_DOMAIN_ID"] == "17"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
+    assert "ROS_LOCALHOST_ONLY" not in env
+    assert env["PATH"] == "/usr/bin"
+    assert base == {"PATH": "/usr/bin", "ROS_LOCALHOST_ONLY": "1", "RMW_IMPLEMENTATION": "rmw_x"}
+
+
+def test_isolated_env_keeps_the_users_nonzero_domain():
+    assert isolated_env(None, {"ROS_DOMAIN_ID": "42"})["ROS_DOMAIN_ID"] == "42"
+
+
+@pytest.mark.parametrize("inherited", ["0", "00", ""])
+def test_isolated_env_leases_a_free_domain_when_the_user_has_none(inherited):
+    env = isolated_env(None, {"ROS_DOMAIN_ID": inherited})
+    chosen = int(env["ROS_DOMAIN_ID"])
+    low, high = DEFAULT_DOMAIN_RANGE
+    assert low <= chosen <= high
+
+
+def test_isolated_env_accepts_a_lease_and_other_discovery_ranges(lock_dir):
+    with pick_domain_id(lock_dir=lock_dir, check_ports=False) as lease:
+        env = isolated_env(lease, {}, discovery_range="SUBNET")
+        assert env["ROS_DOMAIN_ID"] == str(int(lease)) == f"{lease}"
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    with pytest.raises(DomainError, match="WIDE"):
+        isolated_env(5, {}, discovery_range="WIDE")
+
+
+@pytest.mark.parametrize("bad", [0, 233, -1, 1000, "abc", "7.5", True, 2.5, None])
+def test_invalid_domain_ids_are_refused_with_the_value_named(bad):
+    with pytest.raises(DomainError, match=str(bad) if bad is not None else "None"):
+        validate_domain_id(bad)
+
+
+def test_invalid_inherited_domain_is_refused():
+    with pytest.raises(DomainError, match="300"):
+        isolated_env(None, {"ROS_DOMAIN_ID": "300"})
+
+
+def test_valid_domain_ids_round_trip():
+    assert validate_domain_id(1) == 1
+    assert validate_domain_id("232") == 232
+    assert validate_domain_id(" 7 ") == 7
+
+
+def test_domain_port_blocks_follow_the_rtps_mapping():
+    assert domain_ports(1) == range(7650, 7900)
+    assert domain_ports(100).start == 7400 + 250 * 100
+    # 232 is the last id whose block starts inside the port space; it is cut at 65535.
+    assert domain_ports(232).stop == 65536
+    assert len(set(domain_ports(10)) & set(domain_ports(11))) == 0
+
+
+def test_two_leases_in_one_process_differ(lock_dir):
+    a = pick_domain_id(150, 152, lock_dir=lock_dir, check_ports=False)
+    b = pick_domain_id(150, 152, lock_dir=lock_dir, check_ports=False)
+    try:
+        assert isinstance(a, DomainLease) and isinstance(b, DomainLease)
+        assert int(a) != int(b)
+        assert {int(a), int(b)} <= {150, 151, 152}
+    finally:
+        a.release()
+        b.release()
+
+
+def test_a_released_id_can_be_leased_again(lock_dir):
+    first = pick_domain_id(200, 200, lock_dir=lock_dir, check_ports=False)
+    assert first.held
+    with pytest.raises(DomainError, match="no free ROS domain id in 200..200"):
+        pick_domain_id(200, 200, lock_dir=lock_dir, check_ports=False)
+    first.release()
+    assert not first.held
+    first.release()  # idempotent
+    with pick_domain_id(200, 200, lock_dir=lock_dir, check_ports=False) as again:
+        assert int(again) == 200
+    assert not again.held
+
+
+def test_a_lease_excludes_other_processes(lock_dir):
+    code = (
+        "import sys\n"
+        "from gra_common.ros_env import pick_domain_id, DomainError\n"
+        "try:\n"
+        f"    pick_domain_id(210, 210, lock_dir={str(lock_dir)!r}, check_ports=False)\n"
+        "except DomainError:\n"
+        "    sys.exit(3)\n"
+    )
+    with pick_domain_id(210, 210, lock_dir=lock_dir, check_ports=False):
+        held = subprocess.run([sys.executable, "-c", code], timeout=60)
+    free = subprocess.run([sys.executable, "-c", code], timeout=60)
+    assert held.returncode == 3
+    assert free.returncode == 0
+
+
+def test_ids_with_bound_rtps_ports_are_skipped(lock_dir):
+    # Occupy one port of a domain's block, as a participant started by hand would.
+    for domain in range(220, 233):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind(("127.0.0.1", domain_ports(domain).start + 10))
+        except OSError:
+            sock.close()
+            continue
+        try:
+            with pytest.raises(DomainError):
+                pick_domain_id(domain, domain, lock_dir=lock_dir, check_ports=True)
+            with pick_domain_id(domain, domain, lock_dir=lock_dir, check_ports=False) as lease:
+                assert int(lease) == domain
+        finally:
+            sock.close()
+        return
+    pytest.fail("no port of domains 220..232 could be bound to run the check")
+
+
+@pytest.mark.parametrize("low, high", [(0, 10), (10, 233), (20, 10)])
+def test_bad_ranges_are_refused(low, high, lock_dir):
+    with pytest.raises(DomainError):
+        pick_domain_id(low, high, lock_dir=lock_dir)
