@@ -32,7 +32,11 @@ FAULT_ESTIMATE_FIELDS: tuple[str, ...] = tuple(f"l_hat_{s}" for s in SURFACES) +
     f"fa_hat_{s}" for s in SURFACES
 )
 COMMAND_FIELDS: tuple[str, ...] = SURFACES
-REFERENCE_FIELDS: tuple[str, ...] = ("theta_m", "q_m", "alpha_m", "theta_r", "alpha_r")
+#: Reference-model outputs, the command r, and the integral states x_c of Eq. 4 for the NEXT step
+#: (the observer's augmented state x_p = [x; x_c] needs them; the controller owns them).
+REFERENCE_FIELDS: tuple[str, ...] = (
+    "theta_m", "q_m", "alpha_m", "theta_r", "alpha_r", "x_c_theta", "x_c_alpha",
+)
 
 
 @dataclass(frozen=True)
@@ -86,7 +90,7 @@ PUBLISHER: dict[Topic, str] = {
 }
 CONSUMERS: dict[Topic, tuple[str, ...]] = {
     SENSORS: ("observer", "controller"), DEFLECTION: ("plant",), COMMAND: ("faults", "observer"),
-    OBSERVER_STATE: ("controller",), OBSERVER_FAULTS: ("controller",),
+    REFERENCE: ("observer",), OBSERVER_STATE: ("controller",), OBSERVER_FAULTS: ("controller",),
 }
 
 CLOCK_TOPIC = "/clock"

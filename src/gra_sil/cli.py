@@ -49,6 +49,50 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from gra_sil.bringup import GraphError, RunOptions, run_graph
+
+    opts = RunOptions(
+        scenario=args.scenario, controller=args.controller, clock=args.clock, rate=args.rate,
+        duration=args.duration, speed=args.speed, bag=args.bag, domain_id=args.domain,
+        progress=not args.quiet, timeout=args.timeout,
+    )
+    try:
+        report = run_graph(opts)
+    except GraphError as exc:
+        print(f"gra-sil run: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"bag: {report.bag}")
+    for name, diag in sorted(report.diagnostics.items()):
+        print(
+            f"  {name:10s} steps {diag.get('step', '?'):>6s}  compute p50 "
+            f"{diag.get('compute_p50_ms', '?')} ms  p99 {diag.get('compute_p99_ms', '?')} ms  "
+            f"overruns {diag.get('overruns', '?')}  lost {diag.get('lost_steps', '?')}  "
+            f"repeated {diag.get('repeated_steps', '?')}"
+        )
+    return 0
+
+
+def _cmd_fault(args: argparse.Namespace) -> int:
+    from gra_sil import faultcli
+
+    try:
+        if args.action == "status":
+            print(faultcli.status(domain=args.domain))
+            return 0
+        if args.action == "clear":
+            ok, message, _ = faultcli.inject(args.surface, "none", at=args.at, domain=args.domain)
+        else:
+            ok, message, _ = faultcli.inject(
+                args.surface, args.kind, value=args.value, amplitude=args.amplitude,
+                frequency=args.frequency, at=args.at, domain=args.domain,
+            )
+    except faultcli.FaultCliError as exc:
+        raise CliError(str(exc)) from None
+    print(("accepted: " if ok else "refused: ") + message)
+    return 0 if ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gra-sil",
@@ -69,6 +113,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--out", metavar="RUN.npz", help="write every signal, one array per topic")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("run", help="run a scenario through the ROS 2 node graph, record a bag")
+    p.add_argument("scenario", help="scenario YAML or bundled name")
+    p.add_argument("--controller", choices=("ftc", "sof", "ol"), default="ftc")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--rate", type=float, help="step rate in Hz (default: the scenario's)")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--speed", type=float, default=0.0,
+                   help="pace lockstep to this multiple of real time (default 0: flat out)")
+    p.add_argument("--bag", help="MCAP path (default bags/<scenario>-<controller>.mcap)")
+    p.add_argument(
+        "--domain", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or a free one)"
+    )
+    p.add_argument("--timeout", type=float, default=600.0, help="give up after this many s")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("fault", help="inject, clear or list faults of a running graph")
+    fsub = p.add_subparsers(dest="action", required=True)
+    fi = fsub.add_parser("inject", help="inject a fault (values may carry units: 5deg)")
+    fi.add_argument("--surface", required=True, choices=("roa", "ria", "re"))
+    fi.add_argument("--kind", required=True, choices=("lip", "loe", "ofc_liquid", "ofc_solid"))
+    fi.add_argument("--value", default="0", help="lip: locked deflection; loe: effectiveness")
+    fi.add_argument("--amplitude", default="0", help="ofc amplitude (e.g. 2deg)")
+    fi.add_argument("--frequency", default="0", help="ofc frequency in Hz")
+    fc = fsub.add_parser("clear", help="heal a surface")
+    fc.add_argument("--surface", required=True, choices=("roa", "ria", "re"))
+    fsub.add_parser("status", help="list active and pending faults")
+    for q in (fi, fc):
+        q.add_argument("--at", default="0", help="simulated start time, s (default: next step)")
+    for q in fsub.choices.values():
+        q.add_argument("--domain", type=int, help="ROS_DOMAIN_ID of the graph")
+    p.set_defaults(func=_cmd_fault)
     return parser
 
 

@@ -1,0 +1,63 @@
+"""The interface every controller core offers, so the loop can swap FTC, SOF and OL."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from gra_common.contract import REFERENCE_FIELDS
+
+
+def reference_row(values: Mapping[str, float]) -> np.ndarray:
+    """One ``REFERENCE_FIELDS`` row from named values (the contract fixes the order).
+
+    Raises
+    ------
+    KeyError
+        Naming a contract field this controller does not provide.
+    """
+    missing = [f for f in REFERENCE_FIELDS if f not in values]
+    if missing:
+        raise KeyError(f"reference row lacks contract field(s) {missing}")
+    return np.array([float(values[f]) for f in REFERENCE_FIELDS])
+
+
+def reference_row_without_model(theta_r: float = 0.0, alpha_r: float = 0.0) -> np.ndarray:
+    """Row for controllers without a reference model: NaN model outputs, ``r``, zero ``x_c``."""
+    nan = float("nan")
+    return reference_row({"theta_m": nan, "q_m": nan, "alpha_m": nan, "theta_r": theta_r,
+                          "alpha_r": alpha_r, "x_c_theta": 0.0, "x_c_alpha": 0.0})
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A fixed-step controller core (numpy only).
+
+    Per step ``k`` the loop calls ``step(k, y_meas, x_hat, l_hat, fa_hat)`` with the Table 3
+    sensors of step k and the observer's estimates for step k, and gets the surface commands
+    (rad, ``roa, ria, re``) and one row of ``gra_common.contract.REFERENCE_FIELDS``
+    (``theta_m, q_m, alpha_m, theta_r, alpha_r, x_c_theta, x_c_alpha``; NaN model outputs
+    where a controller has no reference model, ``x_c`` those of the next step).  Controllers
+    that do not use the observer ignore its arguments (``None`` is accepted).  ``x_c`` are the
+    integral states the observer needs at the *next* call (zeros for controllers without
+    integral action).
+    """
+
+    name: str
+    uses_observer: bool
+
+    @property
+    def x_c(self) -> np.ndarray: ...
+
+    def step(
+        self,
+        k: int,
+        y_meas: np.ndarray,
+        x_hat: np.ndarray | None = None,
+        l_hat: np.ndarray | None = None,
+        fa_hat: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def reset(self) -> None: ...

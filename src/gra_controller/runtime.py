@@ -1,0 +1,92 @@
+"""The controller node's per-step behaviour, shared by the node and the monolithic loop.
+
+One runtime per run wraps the selected controller core (FTC, SOF or OL), designed on the
+nominal model, and speaks in contract rows.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from gra_common.contract import OBSERVER_FAULTS, OBSERVER_STATE, SENSORS, SURFACES
+from gra_common.scenario import CONTROLLERS, Scenario, ScenarioError
+from gra_controller.design_model import DesignModel, Servo
+from gra_plant.model import SENSOR_NAMES, StateSpaceModel
+from gra_plant.runtime import check_step
+
+_N = len(SURFACES)
+
+
+def design_model_for(scenario: Scenario, nominal: StateSpaceModel) -> DesignModel:
+    """The design model of a run: the nominal plant with the scenario's healthy servo."""
+    from gra_faults.actuator import ActuatorParams
+
+    servo = Servo.from_params(ActuatorParams.from_mapping(scenario.actuator))
+    return DesignModel.from_model(nominal, servo=servo)
+
+
+def sensor_std(scenario: Scenario) -> dict[str, float]:
+    """The scenario's sensor-noise standard deviations by sensor name (design weights)."""
+    return dict(zip(SENSOR_NAMES, scenario.noise_std, strict=True))
+
+
+def make_controller(scenario: Scenario, dm: DesignModel, mode: str):
+    """Design the controller core named ``mode`` from the scenario's ``controller.<mode>``."""
+    from gra_controller.adaptive import FTCController, FTCParams
+    from gra_controller.openloop import OpenLoopController
+    from gra_controller.sof import SOFController, SOFParams
+
+    if mode not in CONTROLLERS:
+        raise ScenarioError(f"controller: must be one of {list(CONTROLLERS)}, got {mode!r}")
+    section: dict[str, Any] = dict(scenario.controller.get(mode) or {})
+    unknown = set(scenario.controller) - set(CONTROLLERS)
+    if unknown:
+        raise ScenarioError(f"controller: unknown section(s) {sorted(unknown)}; "
+                            f"expected {list(CONTROLLERS)}")
+    ref = {"theta_r": scenario.theta_r, "alpha_r": scenario.alpha_r}
+    if mode == "ftc":
+        params = FTCParams.from_mapping({**section, **ref, "sensor_std": sensor_std(scenario)})
+        return FTCController.design(dm, scenario.dt, params)
+    if mode == "sof":
+        return SOFController.design(dm, scenario.dt, SOFParams.from_mapping(section))
+    return OpenLoopController(**ref)
+
+
+class ControllerRuntime:
+    """Selected controller core, stepped by (sensors, observer state, observer faults) rows."""
+
+    def __init__(self, scenario: Scenario, nominal: StateSpaceModel, mode: str,
+                 design_model: DesignModel | None = None) -> None:
+        self.scenario = scenario
+        self.mode = mode
+        self.dm = design_model if design_model is not None else design_model_for(
+            scenario, nominal)
+        self.core = make_controller(scenario, self.dm, mode)
+        self.k = 0
+
+    def on_estimates(self, sensors_row: np.ndarray, state_row: np.ndarray,
+                     faults_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Command and reference rows for the current step."""
+        for topic, row in ((SENSORS, sensors_row), (OBSERVER_STATE, state_row),
+                           (OBSERVER_FAULTS, faults_row)):
+            check_step(topic, row, self.k)
+        k, t = self.k, float(sensors_row[1])
+        u, reference = self.core.step(
+            k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N], faults_row[2 + _N :]
+        )
+        # The reference row carries x_c for the next step: the core has already advanced it.
+        head = np.array([k, t], dtype=float)
+        self.k += 1
+        return np.concatenate([head, u]), np.concatenate([head, reference])
+
+    def status(self) -> dict[str, str]:
+        """Controller health for /diagnostics."""
+        out = {"mode": self.mode}
+        norms = getattr(self.core, "gain_norms", None)
+        if callable(norms):
+            out.update({f"gain_{k}": f"{v:.6g}" for k, v in norms().items()})
+        return out
+
+

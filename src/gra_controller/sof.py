@@ -1,0 +1,415 @@
+"""Static output feedback baseline (SOF) in the spirit of the paper's Ref. 2.
+
+``u = K y_sub`` on a sensor subset that includes the nose vane (default ``alpha_nose, q, n_z,
+a_z_wing, theta_wing``), with ``K`` (3 x 5) minimising an H2 cost of the closed loop driven by
+a Dryden vertical-gust shaping filter::
+
+    J(K) = tr(C_z W_c C_z'),   (A_cl - eps I) W_c + W_c (A_cl - eps I)' + E E' = 0
+
+where the state is ``[x; delta; g]`` (kept airframe states, the servo lag appended so the
+surface rate ``w_a (u - delta)`` is an output, the two Dryden states) and ``z`` stacks the
+root bending and torsion moments, the pitch angle, the deflections and the deflection rates,
+each divided by its scale (the loads by their open-loop RMS).  ``eps`` is a small discount:
+the open-loop aircraft has a neutral pitch/flight-path mode, so the undiscounted cost at
+``K = 0`` is infinite; with the discount it is finite and the optimiser may start from
+``K = 0`` as required.  Closed-loop stability is enforced by a barrier
+(an infinite cost outside) on the closed loop itself.  The gradient is analytic,
+``dJ/dK = 2 (B_0' L_o + D_zu' C_z) W_c C_0'`` with ``L_o`` the observability Gramian, and
+``scipy.optimize.minimize`` (BFGS, bounded iterations) does the search on ``K`` scaled by
+the sensors' open-loop RMS.
+
+The tuned ``K`` is cached on disk, keyed by a hash of the model matrices, the sensor subset,
+the weights and this module's version, under ``$GRA_SIL_CACHE`` or ``$XDG_CACHE_HOME/gra-sil``
+or ``~/.cache/gra-sil``; the optimisation is deterministic, so a cache hit and a fresh run give
+the same ``K`` (a corrupt or foreign cache file is ignored and rewritten).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+from scipy.optimize import minimize
+
+from gra_common.design import DesignError, as_vector, check_dt, spectral_radius
+from gra_controller.base import reference_row_without_model
+from gra_controller.design_model import DesignModel
+from gra_plant.model import SENSOR_NAMES
+
+SOF_VERSION = "sof-h2-1"
+_STABILITY_TOL = 1e-6  # rad/s
+_ZETA_MIN = 0.02
+DEFAULT_SENSORS: tuple[str, ...] = ("alpha_nose", "q", "n_z", "a_z_wing", "theta_wing")
+
+
+class SOFError(DesignError):
+    """An SOF parameter or input is invalid, or the tuning failed; the message says why."""
+
+
+@dataclass(frozen=True)
+class SOFParams:
+    """Parameters of the SOF design (SI units).
+
+    Parameters
+    ----------
+    sensors : tuple of str
+        Sensor subset (Table 3 names); must include ``alpha_nose``.
+    w_rbm, w_rtm, w_theta, w_u, w_rate : float
+        Weights, >= 0.
+    s_theta, s_u, s_rate : float
+        Scales of pitch (rad), deflection (rad) and deflection rate (rad/s), > 0.
+    gust_length : float
+        Dryden scale length (m), > 0.
+    discount : float
+        Discount / required closed-loop decay rate ``eps`` (rad/s), > 0.
+    max_iter : int
+        Bound on the optimiser iterations, >= 1.
+    u_max : float
+        Command limit (rad), > 0.
+    cache_dir : str or None
+        Cache directory override; ``None`` = environment default (module docstring).
+    use_cache : bool
+        Read and write the cache.
+    """
+
+    sensors: tuple[str, ...] = DEFAULT_SENSORS
+    w_rbm: float = 1.0
+    w_rtm: float = 0.3
+    w_theta: float = 1.0
+    w_u: float = 0.05
+    w_rate: float = 0.05
+    s_theta: float = math.radians(1.0)
+    s_u: float = math.radians(5.0)
+    s_rate: float = math.radians(40.0)
+    gust_length: float = 15.0
+    discount: float = 0.05
+    max_iter: int = 150
+    u_max: float = math.radians(30.0)
+    cache_dir: str | None = None
+    use_cache: bool = True
+
+    def __post_init__(self) -> None:
+        sensors = tuple(str(s) for s in self.sensors)
+        unknown = [s for s in sensors if s not in SENSOR_NAMES]
+        if unknown:
+            raise SOFError(f"sensors: unknown {unknown} (Table 3: {list(SENSOR_NAMES)})")
+        if "alpha_nose" not in sensors:
+            raise SOFError(f"sensors must include the nose vane 'alpha_nose', got {list(sensors)}")
+        if len(set(sensors)) != len(sensors):
+            raise SOFError(f"sensors repeat a name: {list(sensors)}")
+        object.__setattr__(self, "sensors", sensors)
+        for name in ("w_rbm", "w_rtm", "w_theta", "w_u", "w_rate"):
+            _check(name, getattr(self, name), positive=False)
+        for name in ("s_theta", "s_u", "s_rate", "gust_length", "discount", "u_max"):
+            _check(name, getattr(self, name), positive=True)
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or \
+                self.max_iter < 1:
+            raise SOFError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> SOFParams:
+        """Build from a plain mapping; unknown keys raise :class:`SOFError`."""
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise SOFError(f"sof: unknown key(s) {unknown} (known: {sorted(known)})")
+        kw = dict(values)
+        if "sensors" in kw:
+            kw["sensors"] = tuple(kw["sensors"])
+        return cls(**kw)
+
+
+def _check(name: str, v: object, *, positive: bool) -> None:
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    if ok:
+        ok = v > 0.0 if positive else v >= 0.0  # type: ignore[operator]
+    if not ok:
+        raise SOFError(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, "
+                       f"got {v!r}")
+
+
+def cache_root(override: str | None = None) -> Path:
+    """The SOF cache directory (module docstring)."""
+    if override:
+        return Path(override)
+    if os.environ.get("GRA_SIL_CACHE"):
+        return Path(os.environ["GRA_SIL_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "gra-sil"
+
+
+@dataclass
+class _Problem:
+    """The H2 problem: ``A_cl = A0 + B0 K C0``, ``C_z = Cz0 + Dzu K C0``."""
+
+    A0: np.ndarray
+    B0: np.ndarray
+    C0: np.ndarray
+    E: np.ndarray
+    Cz0: np.ndarray
+    Dzu: np.ndarray
+    eps: float
+    shape: tuple[int, int]
+    k_scale: np.ndarray | None = None
+    evaluations: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def closed(self, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.A0 + self.B0 @ K @ self.C0, self.Cz0 + self.Dzu @ K @ self.C0
+
+    def cost_grad(self, k_vec: np.ndarray) -> tuple[float, np.ndarray]:
+        self.evaluations += 1
+        K = k_vec.reshape(self.shape)
+        A, Cz = self.closed(K)
+        # Barrier: the closed loop itself must be stable with margin -- every mode decays at
+        # least at min(eps, zeta_min |lambda|) -- since the discount alone lets the optimum
+        # drift toward slowly decaying modes.  The open-loop neutral mode (|lambda| ~ 0) keeps
+        # K = 0 feasible, within a round-off tolerance.
+        lam = np.linalg.eigvals(A)
+        need = np.minimum(self.eps, _ZETA_MIN * np.abs(lam))
+        if np.max(lam.real + need) >= _STABILITY_TOL:
+            return 1e30, np.zeros_like(k_vec)
+        As = A - self.eps * np.eye(A.shape[0])
+        Wc = solve_continuous_lyapunov(As, -self.E @ self.E.T)
+        Lo = solve_continuous_lyapunov(As.T, -Cz.T @ Cz)
+        J = float(np.trace(Cz @ Wc @ Cz.T))
+        grad = 2.0 * (self.B0.T @ Lo + self.Dzu.T @ Cz) @ Wc @ self.C0.T
+        return J, grad.ravel()
+
+
+class SOFController:
+    """The SOF baseline; build it with :meth:`design`.
+
+    Attributes
+    ----------
+    K : ndarray, shape (3, len(sensors))
+        The gain.
+    report : dict
+        Costs at ``K = 0`` and at ``K``, iterations, closed-loop decay rates, cache use.
+    """
+
+    name = "sof"
+    uses_observer = False
+
+    def __init__(self) -> None:  # pragma: no cover - use SOFController.design
+        raise TypeError("use SOFController.design(design_model, dt, params)")
+
+    @classmethod
+    def design(cls, design_model: DesignModel, dt: float,
+               params: SOFParams | None = None) -> SOFController:
+        """Tune ``K`` (or load it from the cache).
+
+        Raises
+        ------
+        SOFError
+            On bad arguments, or if no stabilising gain better than ``K = 0`` was found, or the
+            gain does not stabilise the sampled loop.
+        """
+        if not isinstance(design_model, DesignModel):
+            raise SOFError(f"design_model must be a DesignModel, got "
+                           f"{type(design_model).__name__}")
+        params = SOFParams() if params is None else params
+        if not isinstance(params, SOFParams):
+            raise SOFError(f"params must be SOFParams, got {type(params).__name__}")
+        self = object.__new__(cls)
+        self.dm, self.dt, self.params = design_model, check_dt(dt), params
+        self._index = np.array([SENSOR_NAMES.index(s) for s in params.sensors])
+        prob = self._problem()
+        key = self._cache_key(prob)
+        path = cache_root(params.cache_dir) / f"sof-{key}.npz"
+        K, info = (self._load(path, prob) if params.use_cache else None), {}
+        cached = K is not None
+        if K is None:
+            K, info = self._optimise(prob)
+            if params.use_cache:
+                self._save(path, K, info)
+        else:
+            info = self._cached_info
+        self.K = K
+        self._check_sampled()
+        A_cl, _ = prob.closed(K)
+        self.report = {
+            **info, "cache_hit": cached, "cache_file": str(path),
+            "closed_loop_decay_rad_s": float(-np.max(np.linalg.eigvals(A_cl).real)),
+            "sampled_spectral_radius": self._rho_sampled, "sensors": list(params.sensors),
+        }
+        self._row = reference_row_without_model()
+        return self
+
+    # -- the H2 problem ---------------------------------------------------------------------
+    def _problem(self) -> _Problem:
+        dm, p = self.dm, self.params
+        if dm.servo is None:
+            raise SOFError("the SOF design needs the servo in the design model (rates are "
+                           "penalised through it); build the DesignModel with servo=")
+        n, nu = dm.n_x, dm.n_u
+        wa = dm.servo.omega
+        V = float(dm.source.meta.get("flight_condition", {}).get("V", 241.4))
+        tau = p.gust_length / V
+        # Dryden vertical: H(s) = sqrt(tau/pi) (1 + sqrt(3) tau s) / (tau s + 1)^2, unit sigma.
+        Ag = np.array([[0.0, 1.0], [-1.0 / tau**2, -2.0 / tau]])
+        Eg = np.array([[0.0], [1.0]])
+        kg = math.sqrt(tau / math.pi) / tau**2
+        cg = kg * np.array([1.0, math.sqrt(3.0) * tau])
+        N = n + nu + 2
+        A0 = np.zeros((N, N))
+        A0[:n, :n] = dm.A
+        A0[:n, n : n + nu] = dm.B
+        A0[:n, n + nu :] = dm.Bg @ cg[None, :]
+        A0[n : n + nu, n : n + nu] = -wa * np.eye(nu)
+        A0[n + nu :, n + nu :] = Ag
+        B0 = np.zeros((N, nu))
+        B0[n : n + nu] = wa * np.eye(nu)
+        E = np.zeros((N, 1))
+        E[n + nu :] = Eg
+
+        def out_row(name: str) -> np.ndarray:
+            c, d = dm.output_map(name)
+            row = np.zeros(N)
+            row[:n] = c[dm.sx]
+            row[n + nu :] = d * cg
+            return row
+
+        C0 = np.vstack([out_row(s) for s in p.sensors])
+        loads = np.vstack([out_row("rbm"), out_row("rtm")])
+        # Open-loop RMS (discounted, K = 0) of the loads (their cost scales) and of the
+        # sensors (the optimiser works on K diag(rms_y) / s_u, entries of order one).
+        As0 = A0 - p.discount * np.eye(N)
+        W0 = solve_continuous_lyapunov(As0, -E @ E.T)
+        rms = np.sqrt(np.maximum(np.diag(loads @ W0 @ loads.T), 1e-300))
+        rms_y = np.sqrt(np.maximum(np.diag(C0 @ W0 @ C0.T), 1e-300))
+        rows, drows = [], []
+        for row, w, s in ((loads[0], p.w_rbm, rms[0]), (loads[1], p.w_rtm, rms[1]),
+                          (out_row("theta"), p.w_theta, p.s_theta)):
+            rows.append(math.sqrt(w) / s * row)
+            drows.append(np.zeros(nu))
+        for i in range(nu):
+            r_u = np.zeros(N)
+            r_u[n + i] = math.sqrt(p.w_u) / p.s_u
+            rows.append(r_u)
+            drows.append(np.zeros(nu))
+            r_r = np.zeros(N)
+            r_r[n + i] = -math.sqrt(p.w_rate) * wa / p.s_rate
+            rows.append(r_r)
+            d_r = np.zeros(nu)
+            d_r[i] = math.sqrt(p.w_rate) * wa / p.s_rate
+            drows.append(d_r)
+        prob = _Problem(A0, B0, C0, E, np.vstack(rows), np.vstack(drows), p.discount,
+                        (nu, len(p.sensors)))
+        prob.info["load_rms_open_loop"] = rms.tolist()
+        prob.k_scale = np.tile(p.s_u / rms_y, (nu, 1))
+        return prob
+
+    def _optimise(self, prob: _Problem) -> tuple[np.ndarray, dict[str, Any]]:
+        ks = prob.k_scale.ravel()
+        x0 = np.zeros(ks.size)
+        J0, _ = prob.cost_grad(x0)
+        if not J0 < 1e30:
+            raise SOFError("open loop is not stable with the discount; raise discount")
+        scale = 1.0 / J0
+
+        def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
+            J, g = prob.cost_grad(z * ks)
+            return J * scale, g * ks * scale
+
+        # BFGS rather than L-BFGS-B: the latter's first unit step lands outside the stability
+        # region and it then stops at K = 0; BFGS's line search backs off from the barrier.
+        res = minimize(fun, x0, jac=True, method="BFGS",
+                       options={"maxiter": self.params.max_iter, "gtol": 1e-6})
+        K = (res.x * ks).reshape(prob.shape)
+        J, _ = prob.cost_grad(K.ravel())
+        if not J < J0:
+            raise SOFError(f"SOF tuning found no gain better than K = 0 (J = {J:.4g}, "
+                           f"J0 = {J0:.4g}): {res.message}")
+        info = {"cost_K0": J0, "cost": J, "cost_ratio": J / J0, "iterations": int(res.nit),
+                "evaluations": prob.evaluations, "optimiser_message": str(res.message),
+                **prob.info}
+        return K, info
+
+    def cost(self, K: np.ndarray) -> float:
+        """H2 cost ``J(K)`` of this design problem (``inf`` if unstable), for checks."""
+        prob = self._problem()
+        J, _ = prob.cost_grad(np.asarray(K, dtype=float).ravel())
+        return math.inf if J >= 1e30 else J
+
+    def _check_sampled(self) -> None:
+        """The gain must also stabilise the sampled loop (plant ZOH, servo, u = K y)."""
+        dm = self.dm
+        sd = dm.sampled(self.dt)
+        m = dm.n_x + dm.n_a
+        Cy = np.vstack([dm.output_map(s)[0][:m] for s in self.params.sensors])
+        A = sd.Phi[:m, :m] + sd.Gam_u[:m] @ self.K @ Cy
+        self._rho_sampled = spectral_radius(A)
+        if not self._rho_sampled < 1.0:
+            raise SOFError(f"SOF gain does not stabilise the sampled loop at dt={self.dt} "
+                           f"(spectral radius {self._rho_sampled:.6f})")
+
+    # -- cache ------------------------------------------------------------------------------
+    def _cache_key(self, prob: _Problem) -> str:
+        h = hashlib.sha256()
+        for arr in (prob.A0, prob.B0, prob.C0, prob.E, prob.Cz0, prob.Dzu):
+            h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+            h.update(str(arr.shape).encode())
+        p = {k: v for k, v in asdict(self.params).items() if k not in ("cache_dir", "use_cache")}
+        h.update(json.dumps({"params": p, "version": SOF_VERSION}, sort_keys=True,
+                            default=str).encode())
+        return h.hexdigest()[:24]
+
+    def _load(self, path: Path, prob: _Problem) -> np.ndarray | None:
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                K = np.array(data["K"], dtype=float)
+                info = json.loads(str(data["info"]))
+        except (OSError, KeyError, ValueError):
+            return None
+        if K.shape != prob.shape or not np.all(np.isfinite(K)):
+            return None
+        self._cached_info = info
+        return K
+
+    def _save(self, path: Path, K: np.ndarray, info: dict[str, Any]) -> None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, K=K, info=np.array(json.dumps(info, default=float)))
+            os.replace(tmp, path)
+        except OSError:
+            pass  # a read-only cache only costs a re-optimisation next time
+
+    # -- run --------------------------------------------------------------------------------
+    @property
+    def x_c(self) -> np.ndarray:
+        return np.zeros(2)
+
+    def reset(self) -> None:
+        """Static law: nothing to reset."""
+
+    def step(
+        self,
+        k: int,
+        y_meas: np.ndarray,
+        x_hat: np.ndarray | None = None,
+        l_hat: np.ndarray | None = None,
+        fa_hat: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``u = clip(K y_sub)`` from the Table 3 sensors; observer inputs are ignored.
+
+        Raises
+        ------
+        SOFError
+            If ``y_meas`` does not have 10 finite entries.
+        """
+        try:
+            y = as_vector("y_meas", y_meas, len(SENSOR_NAMES))
+        except DesignError as exc:
+            raise SOFError(str(exc)) from None
+        u = np.clip(self.K @ y[self._index], -self.params.u_max, self.params.u_max)
+        return u, self._row.copy()

@@ -1,0 +1,152 @@
+"""Fault estimation laws of Eqs. 20-21 from the measurable output error.
+
+Eqs. 20-21 integrate ``e_po' P_po J_o b_pi`` (times ``u_pi`` for ``l_i``), but the state error
+``e_po`` is not measurable.  They are realised in two stages, both driven only by the
+gust-free output error ``e_y = T (y_s - C_s x_hat)`` of the observer (:mod:`gra_observer.uio`):
+
+1. **Eq. 21 form** -- the total deflection error of each surface, ``d_i = v_i - u_i`` (applied
+   minus healthy deflection), is integrated from the output error::
+
+       d_hat[k] = d_hat[k-1] + Gamma_d e_y[k]
+
+   The gain rows ``Gamma_d`` (the measurable counterpart of ``P_po J_o b_pi``) come from the
+   Riccati design of the observer augmented with ``d`` as a random walk, so the coupled
+   observer/estimator error dynamics are Schur stable with the observer's margin and
+   noise-optimal.  (A first version used the DC sensitivity ``-C_p F_o^-1 J_o b_pi`` as the
+   regressor: on the real model, whose two ailerons have nearly collinear rigid-body effects,
+   its left inverse had a condition number near 1e4, the transient response of the regressor
+   to a step fault was about 1000 times its DC value, and the estimation loop was unstable.)
+
+2. **Eq. 20 form** -- ``d_hat`` is split into the effectiveness and the additive fault of the
+   regression ``d_i = (l_i - 1) u_i + f_ai`` (``u_i`` the healthy servo output) by a gradient
+   law on the residual ``eps_i = d_hat_i - ((l_hat_i - 1) u_i + f_hat_i)``::
+
+       f_hat_i <- f_hat_i + dt beta_i  (dz(eps_i) - sigma_f f_hat_i)
+       l_hat_i <- l_hat_i + dt alpha_i (dz(eps_i) u_i / (u_ref^2 + u_i^2) - sigma_l (l_hat_i - 1))
+
+   forward-Euler discretisation of the integrals of Eqs. 20-21.
+
+Safeguards (each a deviation from the paper):
+
+* **dead zone** ``dz``: soft threshold at ``deadzone`` times the standard deviation sensor noise
+  alone gives ``d_hat`` (from the design); with noise present it creates no equilibrium bias
+  (the soft threshold of a symmetric noise is odd in the residual), without noise the bias is
+  at most the threshold;
+* **sigma-modification (leakage)** toward the healthy values (``l = 1``, ``f = 0``): bounded
+  estimates without persistent excitation, and the ``(l - 1) u + f`` ambiguity resolved toward
+  "healthy" when ``u`` carries no information;
+* **normalised gradient** for ``l``: divided by ``u_ref^2 + u_i^2``, so its speed does not grow
+  with the command amplitude;
+* **projection**: ``l_hat`` clipped to ``[0, 1]`` (Table 1), ``f_hat`` and ``d_hat`` to the
+  surface stops.
+
+The paper's initial values are ``l_hat(0) = 0`` and ``f_hat(0) = 0``; read with Eq. 14
+(``L_bar = L - I``) the first is the fictitious-fault estimate, i.e. ``l_hat(0) = 1`` (healthy),
+which is what is used here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gra_common.design import DesignError
+
+
+class EstimationError(DesignError):
+    """A fault-estimation parameter or input is invalid; the message names it."""
+
+
+def _rates(name: str, value: object) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(v) for v in np.asarray(value, dtype=float).ravel())
+    except (TypeError, ValueError):
+        vals = ()
+    if len(vals) == 1:
+        vals = vals * 3
+    if len(vals) != 3 or not all(math.isfinite(v) and v >= 0.0 for v in vals):
+        raise EstimationError(f"{name} must be one or three finite rates >= 0, got {value!r}")
+    return vals  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class FaultEstimatorParams:
+    """Rates and safeguards of the fault estimation laws (SI units).
+
+    Parameters
+    ----------
+    alpha : float or 3 floats
+        Adaptation rates of ``l_hat`` (1/s), >= 0 (0 freezes ``l_hat`` at 1).
+    beta : float or 3 floats
+        Adaptation rates of ``f_hat`` (1/s), >= 0.
+    sigma_l, sigma_f : float
+        Leakage coefficients (dimensionless), >= 0.
+    deadzone : float
+        Dead-zone width in noise standard deviations of ``d_hat``, >= 0.
+    u_ref : float
+        Normalising deflection of the ``l`` law (rad), > 0.
+    f_max : float
+        Bound of ``|f_hat|`` and ``|d_hat|`` (rad), > 0: the surface stops.
+    """
+
+    alpha: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    beta: tuple[float, float, float] = (6.0, 6.0, 6.0)
+    sigma_l: float = 0.003
+    sigma_f: float = 0.01
+    deadzone: float = 1.0
+    u_ref: float = math.radians(0.5)
+    f_max: float = math.radians(30.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "alpha", _rates("alpha", self.alpha))
+        object.__setattr__(self, "beta", _rates("beta", self.beta))
+        for name, positive in (("sigma_l", False), ("sigma_f", False), ("deadzone", False),
+                               ("u_ref", True), ("f_max", True)):
+            v = getattr(self, name)
+            ok = (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                  and (v > 0 if positive else v >= 0))
+            if not ok:
+                raise EstimationError(f"{name} must be a finite number "
+                                      f"{'> 0' if positive else '>= 0'}, got {v!r}")
+
+
+class FaultSplitter:
+    """The Eq. 20 stage: ``(l_hat, f_hat)`` from ``d_hat`` (module docstring).
+
+    Parameters
+    ----------
+    params : FaultEstimatorParams
+    d_noise_std : ndarray, shape (3,)
+        Standard deviation of ``d_hat`` due to sensor noise (rad); sets the dead zone.
+    dt : float
+        Step (s).
+    """
+
+    def __init__(self, params: FaultEstimatorParams, d_noise_std: np.ndarray, dt: float) -> None:
+        self.params = params
+        self.dt = float(dt)
+        self.threshold = params.deadzone * np.asarray(d_noise_std, dtype=float)
+        self._alpha = np.asarray(params.alpha)
+        self._beta = np.asarray(params.beta)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to healthy: ``l_hat = 1``, ``f_hat = 0``."""
+        self.l_hat = np.ones(3)
+        self.f_hat = np.zeros(3)
+        self.residual = np.zeros(3)
+
+    def update(self, d_hat: np.ndarray, u_healthy: np.ndarray) -> None:
+        """One step of the split laws with the current ``d_hat`` and healthy deflections."""
+        p = self.params
+        eps = d_hat - ((self.l_hat - 1.0) * u_healthy + self.f_hat)
+        self.residual = eps
+        dz = np.sign(eps) * np.maximum(np.abs(eps) - self.threshold, 0.0)
+        dt = self.dt
+        f = self.f_hat + dt * self._beta * (dz - p.sigma_f * self.f_hat)
+        grad_l = dz * u_healthy / (p.u_ref**2 + u_healthy**2)
+        l_ = self.l_hat + dt * self._alpha * (grad_l - p.sigma_l * (self.l_hat - 1.0))
+        self.f_hat = np.clip(f, -p.f_max, p.f_max)
+        self.l_hat = np.clip(l_, 0.0, 1.0)

@@ -1,0 +1,194 @@
+"""Adaptive unknown-input observer (Eqs. 7-13) and fault estimation (Eqs. 20-21)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aero_toy import build_toy, one_minus_cosine
+from gra_common.scenario import DEFAULT_NOISE_STD
+from gra_controller.design_model import DesignModel, Servo
+from gra_observer.estimation import EstimationError, FaultEstimatorParams
+from gra_observer.uio import MATCH_TOL, AdaptiveUIO, ObserverError, ObserverParams
+from gra_plant.model import SENSOR_NAMES
+
+DT = 0.005
+STD = np.array([DEFAULT_NOISE_STD[s] for s in SENSOR_NAMES])
+
+
+@pytest.fixture(scope="module")
+def toy():
+    return build_toy()
+
+
+@pytest.fixture(scope="module")
+def toy_dm(toy):
+    return DesignModel.from_model(toy)
+
+
+@pytest.fixture(scope="module")
+def real():
+    from gra_plant.builder import build_model
+
+    return build_model()
+
+
+def _open_loop(model, obs, steps, *, fault=(0.0, 0.0, 0.0), u=None, gust=None, noise=True,
+               x0=None, seed=3):
+    """Plant driven by ``u + fault`` (command = deflection), observer alongside."""
+    disc = model.discretise(DT)
+    rng = np.random.default_rng(seed)
+    x = np.zeros(model.n_states) if x0 is None else x0.copy()
+    errs, fa, lh, xs = [], [], [], []
+    dm = obs.dm
+    prev = None
+    for k in range(steps):
+        w = 0.0 if gust is None else float(gust(k * DT))
+        y = disc.output(x, w)[:10] + (STD * rng.standard_normal(10) if noise else 0.0)
+        cmd = np.zeros(3) if u is None else u(k)
+        x_hat, l_hat, f_hat = obs.step(y, np.zeros(2), prev)
+        errs.append(dm.reduce_state(x) - x_hat[dm.sx])
+        xs.append(dm.reduce_state(x))
+        fa.append(f_hat)
+        lh.append(l_hat)
+        x = disc.step(x, cmd + np.asarray(fault), w)
+        prev = cmd
+    _open_loop.states = np.array(xs)
+    return np.array(errs), np.array(fa), np.array(lh)
+
+
+@pytest.mark.parametrize("servo", [None, Servo(2 * math.pi * 8.0)])
+def test_matching_conditions_schur_and_decoupling(toy, servo):
+    dm = DesignModel.from_model(toy, servo=servo)
+    obs = AdaptiveUIO.design(dm, DT)
+    rep = obs.report
+    assert set(rep["matching"]) == {"eq8", "eq9", "eq10"}
+    assert max(rep["matching"].values()) <= MATCH_TOL
+    # Eqs. 8-10 recomputed here from the exposed matrices, not from the report.
+    I = np.eye(dm.n_p)
+    assert np.allclose(obs.J, I - obs.H @ obs.C_o, atol=1e-12)
+    assert np.allclose(obs.F, obs.J @ obs.A_o - obs.K1 @ obs.C_o, atol=1e-12)
+    assert np.allclose(obs.K2, obs.F @ obs.H, atol=1e-12)
+    assert rep["spectral_radius_F"] < 1.0
+    assert rep["decay_margin_F_rad_s"] >= 0.99 * ObserverParams().decay_margin
+    assert rep["decay_margin_state_fault_rad_s"] >= 0.99 * ObserverParams().decay_margin
+    # The gust enters neither through J B_w - K D_g nor through H D_g (exact decoupling).
+    bw = np.linalg.norm(obs.Bw_o)
+    assert np.linalg.norm(obs.J @ obs.Bw_o - obs.K @ obs.D_o) / bw < 1e-10
+    assert np.linalg.norm(obs.H @ obs.D_o) / bw < 1e-10
+    route = rep["paper_route"]
+    assert route["rank_condition_holds"] == (route["rank_CpBw"] == route["rank_Bw"])
+    # Faults stay visible.
+    assert np.linalg.matrix_rank(obs._JB[: dm.n_x]) == 3
+
+
+def test_plain_uio_error_decays(toy, toy_dm):
+    obs = AdaptiveUIO.design(toy_dm, DT, ObserverParams(adapt=False))
+    x0 = np.zeros(toy.n_states)
+    rng = np.random.default_rng(7)
+    for name, scale in (("theta", 0.01), ("z_a_dot", 1.0), ("q", 0.02), ("eta1", 0.05),
+                        ("eta2_dot", 0.05), ("pade_wing", 0.3)):
+        x0[toy.state_index(name)] = scale * rng.standard_normal()
+    err, _, _ = _open_loop(toy, obs, 1800, noise=False, x0=x0)
+    e0 = np.linalg.norm(toy_dm.reduce_state(x0))
+    assert np.linalg.norm(err[-1]) < 1e-6 * e0
+    assert np.linalg.norm(err[100]) > 1e-3 * e0  # it does take time: the test can fail
+
+
+def test_gust_does_not_enter_the_error(toy, toy_dm):
+    obs = AdaptiveUIO.design(toy_dm, DT, ObserverParams(adapt=False))
+    x0 = np.zeros(toy.n_states)
+    x0[toy.state_index("q")] = 0.01
+    calm, _, _ = _open_loop(toy, obs, 400, noise=False, x0=x0)
+    x_calm = _open_loop.states
+    obs.reset()
+    gusty, _, _ = _open_loop(toy, obs, 400, noise=False, x0=x0,
+                             gust=lambda t: one_minus_cosine(t, t0=0.2))
+    response = np.max(np.abs(_open_loop.states - x_calm), axis=0)  # what the gust did
+    leak = np.max(np.abs(gusty - calm), axis=0)
+    excited = response > 1e-8  # the aileron lag state is not driven by the gust
+    assert excited.sum() >= toy_dm.n_x - 1
+    assert np.max(leak[excited] / response[excited]) < 1e-6
+    assert np.max(leak[~excited], initial=0.0) < 1e-8
+
+
+@pytest.mark.parametrize("surface", [0, 2])
+def test_constant_additive_fault_toy(toy_dm, toy, surface):
+    obs = AdaptiveUIO.design(toy_dm, DT)
+    fault = np.zeros(3)
+    fault[surface] = math.radians(3.0)
+    _, fa, lh = _open_loop(toy, obs, 800, fault=fault)
+    est = fa[-100:].mean(axis=0)
+    assert abs(est[surface] - fault[surface]) < 0.1 * abs(fault[surface])
+    others = [i for i in range(3) if i != surface]
+    assert np.all(np.abs(est[others]) < 0.1 * abs(fault[surface]))
+
+
+def test_constant_additive_fault_real(real):
+    dm = DesignModel.from_model(real)
+    obs = AdaptiveUIO.design(dm, DT)
+    fault = np.array([math.radians(2.0), 0.0, 0.0])
+    _, fa, _ = _open_loop(real, obs, 800, fault=fault)
+    est = fa[-100:].mean(axis=0)
+    assert abs(est[0] - fault[0]) < 0.1 * fault[0]
+    assert obs.report["decay_margin_state_fault_rad_s"] >= 0.99 * ObserverParams().decay_margin
+    assert "z_wing-z" in dm.measured
+
+
+def test_lock_in_place_is_split_into_l_and_f(toy_dm, toy):
+    """roa locked at 5 deg while it is commanded to move: l_hat -> 0, f_hat -> 5 deg."""
+    obs = AdaptiveUIO.design(toy_dm, DT)
+    lock = math.radians(5.0)
+
+    def u(k):
+        return np.array([math.radians(2.0) * math.sin(2 * math.pi * 0.7 * k * DT), 0.0, 0.0])
+
+    disc = toy.discretise(DT)
+    rng = np.random.default_rng(11)
+    x = np.zeros(toy.n_states)
+    prev = None
+    for k in range(1200):
+        y = disc.output(x, 0.0)[:10] + STD * rng.standard_normal(10)
+        _, l_hat, f_hat = obs.step(y, np.zeros(2), prev)
+        cmd = u(k)
+        x = disc.step(x, np.array([lock, 0.0, 0.0]), 0.0)
+        prev = cmd
+    assert l_hat[0] < 0.15
+    assert abs(f_hat[0] - lock) < 0.1 * lock
+    assert np.all(l_hat[1:] > 0.9)
+
+
+def test_estimates_bounded_by_projection(toy_dm, toy):
+    p = ObserverParams(estimation=FaultEstimatorParams(f_max=math.radians(2.0)))
+    obs = AdaptiveUIO.design(toy_dm, DT, p)
+    _, fa, lh = _open_loop(toy, obs, 600, fault=np.array([math.radians(8.0), 0.0, 0.0]))
+    assert np.max(np.abs(fa)) <= math.radians(2.0) + 1e-12
+    assert np.all((lh >= 0.0) & (lh <= 1.0))
+    assert np.max(np.abs(fa[:, 0])) == pytest.approx(math.radians(2.0))
+
+
+def test_step_and_parameter_validation(toy_dm):
+    obs = AdaptiveUIO.design(toy_dm, DT)
+    with pytest.raises(ObserverError, match="y_meas"):
+        obs.step(np.zeros(9), np.zeros(2), None)
+    with pytest.raises(ObserverError, match="x_c"):
+        obs.step(np.zeros(10), np.zeros(3), None)
+    obs.step(np.zeros(10), np.zeros(2), None)
+    with pytest.raises(ObserverError, match="u_prev is None"):
+        obs.step(np.zeros(10), np.zeros(2), None)
+    with pytest.raises(ObserverError, match="u_prev"):
+        obs.step(np.zeros(10), np.zeros(2), np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ObserverError, match="decay_margin"):
+        ObserverParams(decay_margin=-1.0)
+    with pytest.raises(ObserverError, match="gust_decoupling"):
+        ObserverParams(gust_decoupling="state")
+    with pytest.raises(ObserverError, match="unknown key"):
+        ObserverParams.from_mapping({"decay": 1.0})
+    with pytest.raises(EstimationError, match="alpha"):
+        FaultEstimatorParams(alpha=(1.0, -1.0, 1.0))
+    with pytest.raises(ValueError):
+        AdaptiveUIO.design("not a model", DT)
+    assert ObserverParams.from_mapping({"estimation": {"beta": 2.0}}).estimation.beta == (
+        2.0, 2.0, 2.0)
