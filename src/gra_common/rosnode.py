@@ -1,0 +1,243 @@
+"""ROS plumbing shared by the graph's nodes: parameters, start barrier, lockstep input, health.
+
+A gra-sil node is a thin class over its package's runtime (the same object the monolithic loop
+uses).  This base gives it what every node needs and nothing more:
+
+* declared, validated parameters (scenario file, rate, duration, clock mode, pacing);
+* publishers and subscriptions of the data topics it owns, from the contract's wiring table;
+* a :class:`~gra_common.lockstep.StepSync` that hands complete steps to ``on_step``;
+* the start barrier: a node announces itself on ``/gra/ready`` once every topic it publishes
+  has all its subscribers matched, and the plant starts step 0 only when everyone has;
+* ``/diagnostics`` with compute-time percentiles, overruns, lost and repeated steps;
+* a fast ``spin_once`` main loop (DESIGN.md appendix: the events executor busy-loops, the
+  multi-threaded executor is slow) with clean shutdown on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import traceback
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, String
+
+from gra_common.contract import (
+    CONSUMERS,
+    DIAGNOSTICS_TOPIC,
+    READY_TOPIC,
+    Topic,
+    consumed_by,
+    published_by,
+)
+from gra_common.lockstep import ComputeStats, StepSync
+from gra_common.ros_msgs import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, pack, unpack
+from gra_common.scenario import Scenario, load_scenario
+
+CLOCK_MODES = ("lockstep", "realtime")
+
+
+class NodeSetupError(Exception):
+    """A node cannot start (bad parameter, bad scenario); printed as one line, exit status 2."""
+
+
+def _descriptor(text: str, lo: float | None = None, hi: float | None = None) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=text, read_only=True)
+    if lo is not None and hi is not None:
+        desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return desc
+
+
+class GraNode(Node):
+    """Base class of the plant, faults, observer and controller nodes.
+
+    Parameters
+    ----------
+    role : str
+        One of the contract's ``NODES``; selects the topics from the wiring table.
+    offsets : mapping of str to int
+        For each consumed topic key, the offset of the row it contributes to a step (see
+        :class:`~gra_common.lockstep.StepSync`).
+    """
+
+    def __init__(self, role: str, offsets: Mapping[str, int]) -> None:
+        super().__init__(
+            f"gra_{role}",
+            start_parameter_services=False,
+            enable_rosout=False,
+            parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)],
+        )
+        self.role = role
+        self.scenario = self._read_parameters()
+        self.stats = ComputeStats()
+        self.sync = StepSync(dict(offsets))
+        self.finished = False
+        self.steps_done = 0
+        self.extra_status: dict[str, str] = {}
+        self._announced = False
+        self._wall_start = time.perf_counter()
+        self.pubs: dict[Topic, rclpy.publisher.Publisher] = {
+            topic: self.create_publisher(Float64MultiArray, topic.name, DATA_QOS)
+            for topic in published_by(role)
+        }
+        self._fields: dict[Topic, tuple[str, ...]] = {}
+        for topic in consumed_by(role):
+            self.create_subscription(
+                Float64MultiArray, topic.name, self._make_callback(topic), DATA_QOS
+            )
+        self.ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
+
+    def lock_parameters(self) -> None:
+        """Refuse every later parameter change (called once the node is fully constructed, since
+        the callback also sees declarations)."""
+        self.add_on_set_parameters_callback(self._refuse_changes)
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _read_parameters(self) -> Scenario:
+        self.declare_parameter("scenario", "normal", _descriptor("scenario YAML path or name"))
+        self.declare_parameter(
+            "rate", 0.0, _descriptor("step rate Hz (0: scenario's)", 0.0, 5000.0)
+        )
+        self.declare_parameter(
+            "duration", 0.0, _descriptor("simulated seconds (0: scenario's)", 0.0, 36000.0)
+        )
+        self.declare_parameter("clock", "lockstep", _descriptor("lockstep | realtime"))
+        self.declare_parameter(
+            "speed", 0.0, _descriptor("lockstep pacing, x real time (0: unpaced)", 0.0, 1000.0)
+        )
+        self.declare_parameter("record", True, _descriptor("a recorder takes part in the run"))
+        clock = self.get_parameter("clock").value
+        if clock not in CLOCK_MODES:
+            raise NodeSetupError(
+                f"parameter clock: must be one of {list(CLOCK_MODES)}, got {clock!r}"
+            )
+        self.clock_mode: str = clock
+        self.speed: float = float(self.get_parameter("speed").value)
+        self.record: bool = bool(self.get_parameter("record").value)
+        rate = float(self.get_parameter("rate").value) or None
+        duration = float(self.get_parameter("duration").value) or None
+        return load_scenario(self.get_parameter("scenario").value).with_overrides(
+            rate=rate, duration=duration
+        )
+
+    def _refuse_changes(self, params: list[Parameter]) -> SetParametersResult:
+        names = ", ".join(p.name for p in params)
+        return SetParametersResult(
+            successful=False, reason=f"parameters are fixed for the run ({names}); restart the node"
+        )
+
+    # -- data ---------------------------------------------------------------------------------
+    def _make_callback(self, topic: Topic) -> Callable[[Float64MultiArray], None]:
+        def callback(msg: Float64MultiArray) -> None:
+            fields, row = unpack(msg)
+            expected = self._fields.setdefault(topic, fields)
+            if fields != expected:
+                raise RuntimeError(f"{topic.name}: field layout changed mid-run")
+            for step, rows in self.sync.offer(topic.key, row):
+                start = time.perf_counter()
+                self.on_step(step, rows)
+                self.stats.add(time.perf_counter() - start, budget=self.scenario.dt)
+                self.steps_done += 1
+                if self.steps_done % max(1, int(round(self.scenario.rate))) == 0:
+                    self.publish_diagnostics()
+                if step + 1 >= self.scenario.n_steps:
+                    self.finish()
+
+        return callback
+
+    def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
+        """Compute and publish step ``step`` from its complete inputs (override)."""
+        raise NotImplementedError
+
+    def publish(self, topic: Topic, row: np.ndarray, fields: tuple[str, ...]) -> None:
+        """Publish one contract row with its self-describing field labels."""
+        self.pubs[topic].publish(pack(fields, row))
+
+    # -- start barrier ------------------------------------------------------------------------
+    def expected_subscribers(self, topic: Topic) -> int:
+        return len(CONSUMERS.get(topic, ())) + (1 if self.record else 0)
+
+    def matched(self) -> bool:
+        """True once every publisher has all its subscribers and every input a publisher."""
+        for topic, pub in self.pubs.items():
+            if pub.get_subscription_count() < self.expected_subscribers(topic):
+                return False
+        return all(self.count_publishers(t.name) >= 1 for t in consumed_by(self.role))
+
+    def tick(self) -> None:
+        """Called between spins: announce readiness once matched (nodes may extend)."""
+        if not self._announced and self.matched():
+            self.ready_pub.publish(String(data=self.role))
+            self._announced = True
+
+    # -- health -------------------------------------------------------------------------------
+    def publish_diagnostics(self, final: bool = False) -> None:
+        """Publish this node's health: compute time p50/p99, overruns, lost/repeated steps."""
+        lost, repeated = self.sync.lost, self.sync.repeated
+        level = DiagnosticStatus.ERROR if (lost or repeated) else DiagnosticStatus.OK
+        values = {
+            "step": str(self.steps_done), "final": str(final).lower(),
+            "compute_p50_ms": f"{self.stats.percentile(50) * 1e3:.4f}",
+            "compute_p99_ms": f"{self.stats.percentile(99) * 1e3:.4f}",
+            "overruns": str(self.stats.overruns), "lost_steps": str(lost),
+            "repeated_steps": str(repeated), "skipped_steps": str(self.sync.skipped),
+            "wall_s": f"{time.perf_counter() - self._wall_start:.3f}",
+            **self.extra_status,
+        }
+        status = DiagnosticStatus(
+            level=level, name=f"gra/{self.role}", hardware_id="gra-sil",
+            message="finished" if final else "running",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+    def finish(self) -> None:
+        """Last step done: final health report, then wait until subscribers have everything."""
+        if self.finished:
+            return
+        self.publish_diagnostics(final=True)
+        for pub in (*self.pubs.values(), self.diag_pub):
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+        self.finished = True
+
+
+def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> int:
+    """The ``main()`` of every node: init, spin until finished or signalled, shut down.
+
+    Returns the process exit status: 0 when finished or stopped by SIGINT/SIGTERM, 2 for a setup
+    error (bad parameter or scenario, printed as one line), 1 for a failure during the run.
+    """
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node: GraNode | None = None
+    try:
+        node = factory()
+        node.lock_parameters()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.finished:
+            executor.spin_once(timeout_sec=0.05)
+            node.tick()
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except (NodeSetupError, ValueError, rclpy.exceptions.ParameterException) as exc:
+        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+        return 2
+    except Exception:  # noqa: BLE001 - report any failure with its traceback, then exit 1
+        traceback.print_exc()
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,41 @@
+"""Controller node: FTC (Eqs. 15-25), SOF or open loop, selected by the ``mode`` parameter."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gra_common.contract import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
+from gra_common.rosnode import GraNode, NodeSetupError, _descriptor, run_node
+from gra_common.scenario import CONTROLLERS
+from gra_controller.runtime import ControllerRuntime
+from gra_plant.runtime import plant_models
+
+
+class ControllerNode(GraNode):
+    def __init__(self) -> None:
+        super().__init__(
+            "controller", {SENSORS.key: 0, OBSERVER_STATE.key: 0, OBSERVER_FAULTS.key: 0}
+        )
+        self.declare_parameter("mode", "ftc", _descriptor("ftc | sof | ol"))
+        mode = self.get_parameter("mode").value
+        if mode not in CONTROLLERS:
+            raise NodeSetupError(
+                f"parameter mode: must be one of {list(CONTROLLERS)}, got {mode!r}"
+            )
+        self.runtime = ControllerRuntime(self.scenario, plant_models(self.scenario)[0], mode)
+
+    def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
+        command, reference = self.runtime.on_estimates(
+            rows[SENSORS.key], rows[OBSERVER_STATE.key], rows[OBSERVER_FAULTS.key]
+        )
+        self.publish(COMMAND, command, COMMAND.columns())
+        self.publish(REFERENCE, reference, REFERENCE.columns())
+        self.extra_status.update(self.runtime.status())
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(ControllerNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

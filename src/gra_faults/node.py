@@ -1,0 +1,100 @@
+"""Actuator/fault node: surface servos with saturation and rate limits, and fault injection.
+
+Step k applies command_k over [t_k, t_k + dt] and publishes the deflections and the fault truth.
+``/gra/faults/inject`` schedules or clears a fault at a simulated time while the graph runs; every
+request, accepted or refused, is published on ``/gra/faults/events`` so the bag keeps it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gra_interfaces.msg import FaultEvent as FaultEventMsg
+from gra_interfaces.msg import FaultState
+from gra_interfaces.srv import FaultStatus, InjectFault
+
+from gra_common.contract import (
+    COMMAND,
+    DEFLECTION,
+    FAULT_EVENTS_TOPIC,
+    FAULT_KINDS,
+    FAULT_TRUTH,
+    INJECT_SERVICE,
+    STATUS_SERVICE,
+)
+from gra_common.ros_msgs import EVENTS_QOS
+from gra_common.rosnode import GraNode, run_node
+from gra_common.scenario import FaultEvent
+from gra_faults.runtime import FaultRuntime
+
+
+class FaultNode(GraNode):
+    def __init__(self) -> None:
+        super().__init__("faults", {COMMAND.key: 0})
+        self.runtime = FaultRuntime(self.scenario)
+        self.events_pub = self.create_publisher(FaultEventMsg, FAULT_EVENTS_TOPIC, EVENTS_QOS)
+        self.create_service(InjectFault, INJECT_SERVICE, self._on_inject)
+        self.create_service(FaultStatus, STATUS_SERVICE, self._on_status)
+        self._seq = 0
+        self.extra_status.update(accepted="0", refused="0")
+
+    def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
+        deflection, truth = self.runtime.on_command(rows[COMMAND.key])
+        self.publish(DEFLECTION, deflection, DEFLECTION.columns())
+        self.publish(FAULT_TRUTH, truth, FAULT_TRUTH.columns())
+
+    def _on_inject(self, req: InjectFault.Request, resp: InjectFault.Response):
+        event = FaultEvent(
+            surface=req.surface, kind=req.kind, value=req.value, amplitude=req.amplitude,
+            frequency=req.frequency, start_time=req.start_time,
+        )
+        try:
+            effective = self.runtime.inject(event)
+        except ValueError as exc:  # FaultError and friends: refuse, change nothing
+            resp.success, resp.message, resp.effective_time = False, str(exc), math.nan
+        else:
+            resp.success, resp.effective_time = True, float(effective)
+            resp.message = f"{req.kind} on {req.surface} takes effect at t = {effective:.6g} s"
+        key = "accepted" if resp.success else "refused"
+        self.extra_status[key] = str(int(self.extra_status[key]) + 1)
+        (self.get_logger().info if resp.success else self.get_logger().warning)(
+            f"inject {req.surface}/{req.kind}: {resp.message}"
+        )
+        self._seq += 1
+        msg = FaultEventMsg(
+            seq=self._seq, step=self.runtime.k - 1, sim_time=self.runtime.now,
+            surface=req.surface, kind=req.kind, value=req.value, amplitude=req.amplitude,
+            frequency=req.frequency, start_time=req.start_time, success=resp.success,
+            message=resp.message, effective_time=resp.effective_time,
+        )
+        msg.stamp = self.get_clock().now().to_msg()
+        self.events_pub.publish(msg)
+        return resp
+
+    def _on_status(self, req: FaultStatus.Request, resp: FaultStatus.Response):
+        resp.step = self.runtime.k - 1
+        resp.sim_time = self.runtime.now
+        active, pending = self.runtime.describe()
+        resp.active = [_state(d) for d in active]
+        resp.pending = [_state(d) for d in pending]
+        return resp
+
+
+def _state(d: dict) -> FaultState:
+    return FaultState(
+        surface=d["surface"], kind=d["kind"], kind_code=FAULT_KINDS[d["kind"]],
+        value=float(d.get("value", 0.0)), amplitude=float(d.get("amplitude", 0.0)),
+        frequency=float(d.get("frequency", 0.0)),
+        effective_time=float(d.get("effective_time", 0.0)),
+    )
+
+
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(FaultNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,37 @@
+"""Observer node: adaptive unknown-input observer with fault estimation (Eqs. 7-13, 20-21).
+
+Step k uses sensors_k, command_{k-1} and the integral states x_c the controller reported with
+reference_{k-1}; publishes the state estimate and the fault estimates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gra_common.contract import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
+from gra_common.rosnode import GraNode, run_node
+from gra_observer.runtime import ObserverRuntime
+from gra_plant.runtime import plant_models
+
+
+class ObserverNode(GraNode):
+    def __init__(self) -> None:
+        super().__init__("observer", {SENSORS.key: 0, COMMAND.key: -1, REFERENCE.key: -1})
+        self.runtime = ObserverRuntime(self.scenario, plant_models(self.scenario)[0])
+        self.state_fields = OBSERVER_STATE.columns(self.runtime.state_names)
+
+    def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
+        state, faults = self.runtime.on_inputs(
+            rows[SENSORS.key], rows.get(COMMAND.key), rows.get(REFERENCE.key)
+        )
+        self.publish(OBSERVER_STATE, state, self.state_fields)
+        self.publish(OBSERVER_FAULTS, faults, OBSERVER_FAULTS.columns())
+        self.extra_status.update(self.runtime.status())
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(ObserverNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

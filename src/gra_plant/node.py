@@ -1,0 +1,116 @@
+"""Plant node: the aircraft with its gust, and the time master of the graph.
+
+Lockstep (default): publish step k's sensors, loads, state, gust and ``/clock``; advance when
+deflection_k arrives; repeat.  ``speed`` > 0 paces lockstep to that multiple of real time.
+Realtime: step on a wall-clock timer at the fixed rate; when deflection_k is late, hold the last
+deflection and count an overrun.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import String
+
+from gra_common.contract import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
+from gra_common.ros_msgs import CLOCK_QOS, LATCHED_QOS
+from gra_common.rosnode import GraNode, run_node
+from gra_plant.runtime import PlantRuntime
+
+
+class PlantNode(GraNode):
+    def __init__(self) -> None:
+        super().__init__("plant", {DEFLECTION.key: 0})
+        self.declare_parameter("wait_for_bringup", False)
+        self.runtime = PlantRuntime(self.scenario)
+        self.state_fields = STATE.columns(self.runtime.model.state_names)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
+        self.required = {n for n in NODES if n != "plant"}
+        if self.record:
+            self.required.add("recorder")
+        if self.get_parameter("wait_for_bringup").value:
+            self.required.add("bringup")
+        self.ready: set[str] = set()
+        self.create_subscription(String, READY_TOPIC, self._on_ready, LATCHED_QOS)
+        self.started = False
+        self._wall0 = 0.0
+        self._held = np.zeros(3)
+        self._latest: dict[int, np.ndarray] = {}
+        self.extra_status["overruns_held"] = "0"
+        self._held_count = 0
+        if self.clock_mode == "realtime":
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self._timer = self.create_timer(self.scenario.dt, self._on_timer, clock=steady)
+            self._timer.cancel()
+
+    def _on_ready(self, msg: String) -> None:
+        self.ready.add(msg.data)
+
+    def tick(self) -> None:
+        if self.started or not self.matched() or not self.required <= self.ready:
+            return
+        self.started = True
+        self._wall0 = time.perf_counter()
+        self.get_logger().info(
+            f"all nodes ready: starting {self.scenario.name}, {self.scenario.n_steps} steps at "
+            f"{self.scenario.rate:g} Hz, clock {self.clock_mode}"
+        )
+        self._publish_outputs()
+        if self.clock_mode == "realtime":
+            self._timer.reset()
+
+    def _publish_outputs(self) -> None:
+        rt = self.runtime
+        t = rt.time(rt.k)
+        if self.clock_mode == "lockstep" and self.speed > 0:
+            delay = self._wall0 + t / self.speed - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        sec = int(t)
+        self.clock_pub.publish(
+            ClockMsg(clock=Time(sec=sec, nanosec=int(round((t - sec) * 1e9))))
+        )
+        rows = rt.outputs()
+        self.publish(SENSORS, rows[SENSORS], SENSORS.columns())
+        self.publish(LOADS, rows[LOADS], LOADS.columns())
+        self.publish(STATE, rows[STATE], self.state_fields)
+        self.publish(GUST, rows[GUST], GUST.columns())
+
+    def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
+        row = rows[DEFLECTION.key]
+        if self.clock_mode == "realtime":
+            self._held = np.asarray(row[2:5], dtype=float)
+            self._latest[step] = self._held
+            return
+        self.runtime.advance(row)
+        if self.runtime.k < self.scenario.n_steps:
+            self._publish_outputs()
+
+    def _on_timer(self) -> None:
+        rt = self.runtime
+        u = self._latest.pop(rt.k, None)
+        if u is None:
+            # The chain missed the deadline: hold the last applied deflection.
+            self._held_count += 1
+            self.stats.overruns += 1
+            self.extra_status["overruns_held"] = str(self._held_count)
+            u = self._held
+        self._latest = {k: v for k, v in self._latest.items() if k > rt.k}
+        rt.advance_held(u)
+        if rt.k >= self.scenario.n_steps:
+            self._timer.cancel()
+            self.finish()
+        else:
+            self._publish_outputs()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(PlantNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,174 @@
+"""Recorder node: subscribes to every topic of the run and writes them to one MCAP bag.
+
+Messages are taken serialised (``raw=True``) and written as they arrived, so recording costs no
+decode and no re-encode.  Log time is the simulated time: the ``t`` of each data row, the
+``/clock`` value for the clock, the latest simulated time for the rest.  Reliable keep-all QoS
+and the publishers' wait-for-acknowledgement at the end mean no message is lost in lockstep; on
+SIGINT the node drains what is queued before closing the file.  The bag also carries the
+scenario, the run's options, seeds, software version and the plant matrices, so an analysis
+needs the bag alone.
+"""
+
+from __future__ import annotations
+
+import io
+import signal
+import struct
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from gra_interfaces.msg import FaultEvent
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, String
+
+from gra_common.bag import BagWriter, multiarray_row_time
+from gra_common.contract import (
+    CLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    FAULT_EVENTS_TOPIC,
+    PUBLISHER,
+    READY_TOPIC,
+)
+from gra_common.ros_msgs import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS
+from gra_common.scenario import load_scenario
+
+FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
+
+
+class RecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__("gra_recorder", start_parameter_services=False, enable_rosout=False)
+        for name, default in (("bag", ""), ("scenario", "normal"), ("clock", "lockstep"),
+                              ("mode", "ftc")):
+            self.declare_parameter(name, default)
+        for name in ("rate", "duration", "speed"):
+            self.declare_parameter(name, 0.0)
+        path = self.get_parameter("bag").value
+        if not path:
+            raise ValueError("parameter bag: a file path is required")
+        scenario = load_scenario(self.get_parameter("scenario").value).with_overrides(
+            rate=self.get_parameter("rate").value or None,
+            duration=self.get_parameter("duration").value or None,
+        )
+        self.writer = BagWriter(path)
+        self._write_run_info(scenario)
+        self.count = 0
+        self.sim_ns = 0
+        self._last_msg = time.monotonic()
+        self._announced = False
+        self.ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
+        self.data_topics = [t.name for t in PUBLISHER]
+        for topic in PUBLISHER:
+            self._subscribe(Float64MultiArray, FLOAT64_MULTIARRAY, topic.name, DATA_QOS, True)
+        self._subscribe(Clock, "rosgraph_msgs/msg/Clock", CLOCK_TOPIC, CLOCK_QOS, False)
+        self._subscribe(DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray",
+                        DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS, False)
+        self._subscribe(FaultEvent, "gra_interfaces/msg/FaultEvent", FAULT_EVENTS_TOPIC,
+                        EVENTS_QOS, False)
+
+    def _write_run_info(self, scenario) -> None:
+        from gra_plant.runtime import plant_models
+        from gra_sil import __version__
+
+        nominal, plant = plant_models(scenario)
+        self.writer.add_metadata("gra_sil.scenario", _flatten(scenario.to_dict()))
+        self.writer.add_metadata("gra_sil.run", {
+            "controller": self.get_parameter("mode").value,
+            "clock": self.get_parameter("clock").value,
+            "speed": str(self.get_parameter("speed").value),
+            "seed": str(scenario.seed), "rate_hz": str(scenario.rate),
+            "duration_s": str(scenario.duration), "n_steps": str(scenario.n_steps),
+            "scenario_digest": scenario.digest(), "software_version": __version__,
+            "units": "SI (rad, rad/s, m, m/s, m/s^2, N*m; n_z in g)",
+        })
+        for name, model in (("plant_model.npz", plant), ("design_model.npz", nominal)):
+            buf = io.BytesIO()
+            np.savez(buf, **model.to_arrays())
+            self.writer.add_attachment(name, buf.getvalue(), "application/x-npz")
+
+    def _subscribe(self, msg_type, type_name: str, topic: str, qos, is_row: bool) -> None:
+        def callback(raw: bytes) -> None:
+            if is_row:
+                self.sim_ns = int(round(multiarray_row_time(raw) * 1e9))
+            elif topic == CLOCK_TOPIC:
+                sec, nsec = struct.unpack_from("<iI", raw, 4)
+                self.sim_ns = sec * 1_000_000_000 + nsec
+            self.writer.write(topic, type_name, raw, self.sim_ns)
+            self.count += 1
+            self._last_msg = time.monotonic()
+
+        self.create_subscription(msg_type, topic, callback, qos, raw=True)
+
+    def tick(self) -> None:
+        if not self._announced and all(self.count_publishers(t) >= 1 for t in self.data_topics):
+            self.ready_pub.publish(String(data="recorder"))
+            self._announced = True
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def _flatten(d: dict, prefix: str = "") -> dict[str, str]:
+    """MCAP metadata is a string-to-string map: flatten nested scenario data."""
+    out: dict[str, str] = {}
+    for key, val in d.items():
+        name = f"{prefix}{key}"
+        if isinstance(val, dict):
+            out.update(_flatten(val, f"{name}."))
+        else:
+            out[name] = str(val)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    # rclpy's own SIGINT handler would shut the context down before the queue is drained, so
+    # the recorder handles SIGINT/SIGTERM itself: stop taking new work, drain, close the file.
+    rclpy.init(args=argv if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stop.append(signum))
+    node: RecorderNode | None = None
+    executor = EventsExecutor()
+    try:
+        node = RecorderNode()
+        executor.add_node(node)
+        while rclpy.ok() and not stop:
+            executor.spin_once(timeout_sec=0.05)
+            node.tick()
+    except ExternalShutdownException:
+        pass
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    finally:
+        if node is not None:
+            _drain(node, executor)
+            node.close()
+            print(f"recorder: wrote {node.count} messages", file=sys.stderr, flush=True)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _drain(node: RecorderNode, executor: EventsExecutor) -> None:
+    """Take what is still queued after the stop signal (the context may be shut down already)."""
+    if not node.context.ok():
+        return
+    quiet_since = time.monotonic()
+    while time.monotonic() - quiet_since < 0.3:
+        before = node.count
+        executor.spin_once(timeout_sec=0.05)
+        if node.count != before:
+            quiet_since = time.monotonic()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,101 @@
+"""``gra-sil fault``: inject, clear and query faults of a running graph over its ROS services."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+from gra_common.contract import FAULT_KINDS, INJECT_SERVICE, STATUS_SERVICE, SURFACES
+from gra_common.ros_env import isolated_env, validate_domain_id
+from gra_common.units import parse_quantity
+
+
+class FaultCliError(Exception):
+    """Printed as one line by the CLI."""
+
+
+def _domain(domain: int | None) -> int:
+    if domain is not None:
+        return validate_domain_id(domain)
+    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not env.lstrip("0"):
+        raise FaultCliError(
+            "which graph? pass --domain N or set ROS_DOMAIN_ID (gra-sil run prints the domain)"
+        )
+    return validate_domain_id(env)
+
+
+def _call(domain: int, srv_type, name: str, request, timeout: float):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    env = isolated_env(domain)
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
+        os.environ[key] = env[key]
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = Node("gra_fault_cli", context=context, start_parameter_services=False,
+                    enable_rosout=False)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        client = node.create_client(srv_type, name)
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise FaultCliError(f"no {name} service on ROS_DOMAIN_ID={domain} after "
+                                    f"{timeout:g} s: is a graph running there?")
+        future = client.call_async(request)
+        while not future.done():
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise FaultCliError(f"{name}: no answer within {timeout:g} s")
+        return future.result()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def inject(surface: str, kind: str, value: str = "0", amplitude: str = "0",
+           frequency: str = "0", at: str = "0", domain: int | None = None,
+           timeout: float = 10.0) -> tuple[bool, str, float]:
+    """Send one InjectFault request; values may carry units (``5deg``). Returns the answer."""
+    from gra_interfaces.srv import InjectFault
+
+    if surface not in SURFACES:
+        raise FaultCliError(f"--surface must be one of {list(SURFACES)}, got {surface!r}")
+    if kind not in FAULT_KINDS:
+        raise FaultCliError(f"--kind must be one of {list(FAULT_KINDS)}, got {kind!r}")
+    req = InjectFault.Request(
+        surface=surface, kind=kind, value=parse_quantity(value, "--value"),
+        amplitude=parse_quantity(amplitude, "--amplitude"),
+        frequency=parse_quantity(frequency, "--frequency"),
+        start_time=parse_quantity(at, "--at"),
+    )
+    resp = _call(_domain(domain), InjectFault, INJECT_SERVICE, req, timeout)
+    return resp.success, resp.message, resp.effective_time
+
+
+def status(domain: int | None = None, timeout: float = 10.0) -> str:
+    """The fault node's current and pending faults, as text."""
+    from gra_interfaces.srv import FaultStatus
+
+    resp = _call(_domain(domain), FaultStatus, STATUS_SERVICE, FaultStatus.Request(), timeout)
+    lines = [f"step {resp.step}, t = {resp.sim_time:.4f} s"]
+    for title, states in (("active", resp.active), ("pending", resp.pending)):
+        lines.append(f"{title}:")
+        for st in states:
+            detail = ""
+            if st.kind == "lip":
+                detail = f" at {math.degrees(st.value):.3f} deg"
+            elif st.kind == "loe":
+                detail = f" l = {st.value:.3f}"
+            elif st.kind.startswith("ofc"):
+                detail = f" {math.degrees(st.amplitude):.3f} deg, {st.frequency:g} Hz"
+            since = f"(from t = {st.effective_time:.4f} s)"
+            lines.append(f"  {st.surface:4s} {st.kind}{detail} {since}")
+        if not states:
+            lines.append("  none")
+    return "\n".join(lines)
