@@ -128,7 +128,7 @@ class FTCParams:
     alloc_eps: float = 0.1
     trust_f0: float = math.radians(1.0)
     trust_f1: float = math.radians(1.0)
-    trust_gain: float = 10.0
+    trust_gain: float = 100.0
     antiwindup: bool = True
     theta_r: float = 0.0
     alpha_r: float = 0.0

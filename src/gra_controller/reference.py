@@ -63,9 +63,9 @@ class ReferenceParams:
     w_theta: float = 1.0
     w_alpha: float = 1.0
     w_q: float = 0.1
-    w_rbm: float = 4.0
+    w_rbm: float = 16.0
     w_rtm: float = 2.0
-    w_xc: float = 2.0
+    w_xc: float = 0.3
     w_u: float = 0.5
     w_rate: float = 0.5
     s_theta: float = math.radians(1.0)

@@ -91,7 +91,7 @@ class FaultEstimatorParams:
         Bound of ``|f_hat|`` and ``|d_hat|`` (rad), > 0: the surface stops.
     """
 
-    alpha: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    alpha: tuple[float, float, float] = (2.0, 2.0, 2.0)
     beta: tuple[float, float, float] = (6.0, 6.0, 6.0)
     sigma_l: float = 0.003
     sigma_f: float = 0.01
