@@ -242,23 +242,32 @@ def spin_until(
 
 
 def call_service(
-    node: Any, client: Any, request: Any, timeout_s: float = 5.0, *, executor: Any = None
+    node: Any, client: Any, request: Any, timeout_s: float = 5.0, *, executor: Any = None,
+    settle_s: float = 0.3, attempts: int = 1,
 ) -> Any:
     """Call a service and wait for its response with a ``spin_once`` loop.
 
-    Waits for the server first (within the same timeout).
+    Waits for the server first (within the same timeout).  When the server only just
+    appeared, spins ``settle_s`` more before sending: ``service_is_ready()`` turns true when the
+    client side has matched, but the server's reply writer may not have matched the client's
+    reply reader yet, and a reply sent then is dropped (seen here with Fast DDS).  With
+    ``attempts`` > 1 an unanswered request is sent again; use that only for requests whose
+    repetition is harmless.
 
     Raises
     ------
     TimeoutError
-        If the server does not appear or answer within ``timeout_s``.
+        If the server does not appear or answer within ``timeout_s`` (per attempt).
     """
-    deadline = time.monotonic() + timeout_s
+    was_ready = client.service_is_ready()
     if not spin_until(node, client.service_is_ready, timeout_s, executor=executor):
         raise TimeoutError(f"service {client.srv_name} not available after {timeout_s} s")
-    future = client.call_async(request)
-    left = max(0.0, deadline - time.monotonic())
-    if not spin_until(node, future.done, left, executor=executor):
+    if not was_ready and settle_s > 0:
+        spin_until(node, lambda: False, settle_s, executor=executor)
+    for _ in range(max(1, attempts)):
+        future = client.call_async(request)
+        if spin_until(node, future.done, timeout_s, executor=executor):
+            return future.result()
         client.remove_pending_request(future)
-        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout_s} s")
-    return future.result()
+    raise TimeoutError(f"service {client.srv_name} did not answer within {timeout_s} s"
+                       + (f" ({attempts} attempts)" if attempts > 1 else ""))

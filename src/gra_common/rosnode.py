@@ -15,6 +15,7 @@ uses).  This base gives it what every node needs and nothing more:
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 import traceback
@@ -43,6 +44,8 @@ from gra_common.ros_msgs import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, pack, un
 from gra_common.scenario import Scenario, load_scenario
 
 CLOCK_MODES = ("lockstep", "realtime")
+#: Seconds between repeated ready announcements while a node waits for the run to start.
+ANNOUNCE_PERIOD = 0.25
 
 
 class NodeSetupError(Exception):
@@ -82,17 +85,20 @@ class GraNode(Node):
         self.finished = False
         self.steps_done = 0
         self.extra_status: dict[str, str] = {}
-        self._announced = False
+        self._last_announce = -math.inf
         self._wall_start = time.perf_counter()
         self.pubs: dict[Topic, rclpy.publisher.Publisher] = {
             topic: self.create_publisher(Float64MultiArray, topic.name, DATA_QOS)
             for topic in published_by(role)
         }
         self._fields: dict[Topic, tuple[str, ...]] = {}
-        for topic in consumed_by(role):
-            self.create_subscription(
+        self.subs = {
+            topic: self.create_subscription(
                 Float64MultiArray, topic.name, self._make_callback(topic), DATA_QOS
             )
+            for topic in consumed_by(role)
+        }
+        self._last_wait_log = time.monotonic()
         self.ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
 
@@ -166,18 +172,49 @@ class GraNode(Node):
     def expected_subscribers(self, topic: Topic) -> int:
         return len(CONSUMERS.get(topic, ())) + (1 if self.record else 0)
 
+    def unmatched(self) -> list[str]:
+        """Endpoints still waiting for their peers, by DDS matching (not the ROS graph cache,
+        which can lag or miss entries under load)."""
+        waiting = [
+            f"{topic.name} ({pub.get_subscription_count()}/{self.expected_subscribers(topic)} "
+            "subscribers)"
+            for topic, pub in self.pubs.items()
+            if pub.get_subscription_count() < self.expected_subscribers(topic)
+        ]
+        waiting += [f"{t.name} (no publisher)" for t, sub in self.subs.items()
+                    if sub.get_publisher_count() < 1]
+        return waiting
+
     def matched(self) -> bool:
         """True once every publisher has all its subscribers and every input a publisher."""
-        for topic, pub in self.pubs.items():
-            if pub.get_subscription_count() < self.expected_subscribers(topic):
-                return False
-        return all(self.count_publishers(t.name) >= 1 for t in consumed_by(self.role))
+        return not self.unmatched()
+
+    def log_waiting(self, what: list[str]) -> None:
+        """Say what the start barrier still waits for, every 5 s, so a stuck start explains
+        itself in the node's log."""
+        now = time.monotonic()
+        if what and now - self._last_wait_log > 5.0:
+            self._last_wait_log = now
+            self.get_logger().warning("waiting for: " + "; ".join(what))
 
     def tick(self) -> None:
-        """Called between spins: announce readiness once matched (nodes may extend)."""
-        if not self._announced and self.matched():
-            self.ready_pub.publish(String(data=self.role))
-            self._announced = True
+        """Called between spins: announce readiness once matched (nodes may extend).
+
+        The announcement is repeated every 0.25 s until the first input arrives: a single
+        transient-local sample, delivered when a late reader matches, can be missed by an
+        event-driven executor, while a live sample is not.
+        """
+        if self.sync.next_step > 0 or self.sync.pending:
+            return
+        now = time.monotonic()
+        if now - self._last_announce < ANNOUNCE_PERIOD:
+            return
+        waiting = self.unmatched()
+        if waiting:
+            self.log_waiting(waiting)
+            return
+        self._last_announce = now
+        self.ready_pub.publish(String(data=self.role))
 
     # -- health -------------------------------------------------------------------------------
     def publish_diagnostics(self, final: bool = False) -> None:
@@ -221,7 +258,11 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
     rclpy.init(args=argv if argv is not None else sys.argv)
     node: GraNode | None = None
     try:
-        node = factory()
+        try:
+            node = factory()
+        except (NodeSetupError, ValueError, rclpy.exceptions.ParameterException) as exc:
+            print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+            return 2
         node.lock_parameters()
         executor = EventsExecutor()
         executor.add_node(node)
@@ -231,9 +272,6 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
-    except (NodeSetupError, ValueError, rclpy.exceptions.ParameterException) as exc:
-        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
-        return 2
     except Exception:  # noqa: BLE001 - report any failure with its traceback, then exit 1
         traceback.print_exc()
         return 1

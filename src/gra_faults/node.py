@@ -58,9 +58,12 @@ class FaultNode(GraNode):
             resp.message = f"{req.kind} on {req.surface} takes effect at t = {effective:.6g} s"
         key = "accepted" if resp.success else "refused"
         self.extra_status[key] = str(int(self.extra_status[key]) + 1)
-        (self.get_logger().info if resp.success else self.get_logger().warning)(
-            f"inject {req.surface}/{req.kind}: {resp.message}"
-        )
+        text = f"inject {req.surface}/{req.kind}: {resp.message}"
+        # rclpy fixes a call site's severity at its first use: one call site per severity.
+        if resp.success:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
         self._seq += 1
         msg = FaultEventMsg(
             seq=self._seq, step=self.runtime.k - 1, sim_time=self.runtime.now,

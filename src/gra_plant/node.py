@@ -51,7 +51,13 @@ class PlantNode(GraNode):
         self.ready.add(msg.data)
 
     def tick(self) -> None:
-        if self.started or not self.matched() or not self.required <= self.ready:
+        if self.started:
+            return
+        waiting = self.unmatched() + [
+            f"ready from {n}" for n in sorted(self.required - self.ready)
+        ]
+        if waiting:
+            self.log_waiting(waiting)
             return
         self.started = True
         self._wall0 = time.perf_counter()

@@ -37,6 +37,7 @@ from gra_common.contract import (
     READY_TOPIC,
 )
 from gra_common.ros_msgs import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS
+from gra_common.rosnode import ANNOUNCE_PERIOD
 from gra_common.scenario import load_scenario
 
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
@@ -60,13 +61,17 @@ class RecorderNode(Node):
         self.writer = BagWriter(path)
         self._write_run_info(scenario)
         self.count = 0
+        self.rows = 0
         self.sim_ns = 0
         self._last_msg = time.monotonic()
-        self._announced = False
+        self._last_announce = -float("inf")
         self.ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
-        self.data_topics = [t.name for t in PUBLISHER]
-        for topic in PUBLISHER:
-            self._subscribe(Float64MultiArray, FLOAT64_MULTIARRAY, topic.name, DATA_QOS, True)
+        self.data_subs = {
+            topic.name: self._subscribe(Float64MultiArray, FLOAT64_MULTIARRAY, topic.name,
+                                        DATA_QOS, True)
+            for topic in PUBLISHER
+        }
+        self._last_wait_log = time.monotonic()
         self._subscribe(Clock, "rosgraph_msgs/msg/Clock", CLOCK_TOPIC, CLOCK_QOS, False)
         self._subscribe(DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray",
                         DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS, False)
@@ -93,10 +98,11 @@ class RecorderNode(Node):
             np.savez(buf, **model.to_arrays())
             self.writer.add_attachment(name, buf.getvalue(), "application/x-npz")
 
-    def _subscribe(self, msg_type, type_name: str, topic: str, qos, is_row: bool) -> None:
+    def _subscribe(self, msg_type, type_name: str, topic: str, qos, is_row: bool):
         def callback(raw: bytes) -> None:
             if is_row:
                 self.sim_ns = int(round(multiarray_row_time(raw) * 1e9))
+                self.rows += 1
             elif topic == CLOCK_TOPIC:
                 sec, nsec = struct.unpack_from("<iI", raw, 4)
                 self.sim_ns = sec * 1_000_000_000 + nsec
@@ -104,12 +110,22 @@ class RecorderNode(Node):
             self.count += 1
             self._last_msg = time.monotonic()
 
-        self.create_subscription(msg_type, topic, callback, qos, raw=True)
+        return self.create_subscription(msg_type, topic, callback, qos, raw=True)
 
     def tick(self) -> None:
-        if not self._announced and all(self.count_publishers(t) >= 1 for t in self.data_topics):
+        # Repeated until data flows, for the reason given in gra_common.rosnode.GraNode.tick.
+        now = time.monotonic()
+        # Only data rows mean the run has started: fault events arrive before step 0.
+        if self.rows > 0 or now - self._last_announce < ANNOUNCE_PERIOD:
+            return
+        # DDS matching, not the ROS graph cache (which can miss entries under load).
+        waiting = [t for t, sub in self.data_subs.items() if sub.get_publisher_count() < 1]
+        if not waiting:
+            self._last_announce = now
             self.ready_pub.publish(String(data="recorder"))
-            self._announced = True
+        elif now - self._last_wait_log > 5.0:
+            self._last_wait_log = time.monotonic()
+            self.get_logger().warning("waiting for publishers of: " + ", ".join(waiting))
 
     def close(self) -> None:
         self.writer.close()

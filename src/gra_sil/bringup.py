@@ -15,6 +15,7 @@ free one) with discovery limited to localhost.  Order of events:
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -27,7 +28,7 @@ from pathlib import Path
 
 from gra_common.contract import DIAGNOSTICS_TOPIC, INJECT_SERVICE, NODES, READY_TOPIC
 from gra_common.ros_env import DomainLease, isolated_env, pick_domain_id, validate_domain_id
-from gra_common.rosnode import CLOCK_MODES
+from gra_common.rosnode import ANNOUNCE_PERIOD, CLOCK_MODES
 from gra_common.scenario import CONTROLLERS, Scenario, load_scenario, resolve_scenario_path
 
 #: Process start order: consumers first, the time master last.
@@ -85,7 +86,7 @@ class _Proc:
         self._log = log_path.open("wb")
         self.popen = subprocess.Popen(
             cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            start_new_session=True,
+            start_new_session=True, preexec_fn=_die_with_parent,
         )
 
     def poll(self) -> int | None:
@@ -109,6 +110,16 @@ class _Proc:
                 self.popen.wait(timeout=5.0)
         self._log.close()
         return self.popen.returncode
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the bringup dies, so no node outlives its run (Linux)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
 
 
 def _node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Scenario,
@@ -192,6 +203,11 @@ def run_graph(opts: RunOptions) -> RunReport:
                 name, _node_command(name, scenario_path, opts, scenario, bag), env,
                 log_dir / f"{name}.log",
             )
+        # Where to find this run's processes (e.g. to inject faults or stop one by hand).
+        (log_dir / "run.json").write_text(json.dumps({
+            "domain_id": domain, "bag": str(bag),
+            "pids": {n: p.popen.pid for n, p in procs.items()},
+        }, indent=2))
         return _supervise(opts, scenario, bag, domain, procs, context, log_dir)
     finally:
         for proc in procs.values():
@@ -209,7 +225,7 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
     from rclpy.node import Node
     from std_msgs.msg import String
 
-    from gra_common.ros_msgs import DIAGNOSTICS_QOS, LATCHED_QOS
+    from gra_common.ros_msgs import DIAGNOSTICS_QOS, LATCHED_QOS, call_service
 
     node = Node("gra_bringup", context=context, start_parameter_services=False,
                 enable_rosout=False)
@@ -248,6 +264,10 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
                 raise GraphError(f"timed out after {opts.timeout:g} s waiting for {what}")
 
     spin_until(lambda: client.service_is_ready(), "the fault service")
+    # Let the server's reply writer match our reply reader too (see ros_msgs.call_service).
+    settle = time.monotonic() + 0.3
+    while time.monotonic() < settle:
+        executor.spin_once(timeout_sec=0.02)
     responses: list[tuple[str, bool, str]] = []
     for event in [*scenario.faults, *opts.extra_faults]:
         req = InjectFault.Request(
@@ -255,19 +275,24 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
             amplitude=float(event.amplitude), frequency=float(event.frequency),
             start_time=float(event.start_time),
         )
-        future = client.call_async(req)
-        spin_until(future.done, "a fault service answer")
-        resp = future.result()
+        # Before step 0 a repeated request schedules the same fault again (harmless), so an
+        # unanswered one is resent rather than waited on forever.
+        try:
+            resp = call_service(node, client, req, 5.0, executor=executor, attempts=3)
+        except TimeoutError as exc:
+            raise GraphError(f"scenario fault {event.surface}/{event.kind}: {exc}") from None
         responses.append((f"{event.surface}/{event.kind}", resp.success, resp.message))
         if not resp.success:
             raise GraphError(f"scenario fault {event.surface}/{event.kind} refused: {resp.message}")
-    ready_pub.publish(String(data="bringup"))
-
     start = time.monotonic()
-    last_print = 0.0
+    last_print = last_announce = -math.inf
     workers = list(NODES)
     tty = opts.progress and sys.stderr.isatty()
     while True:
+        if "plant" not in diagnostics and time.monotonic() - last_announce > ANNOUNCE_PERIOD:
+            # Repeated until the plant reports: see gra_common.rosnode.GraNode.tick.
+            last_announce = time.monotonic()
+            ready_pub.publish(String(data="bringup"))
         executor.spin_once(timeout_sec=0.05)
         check_procs()
         if all(procs[n].poll() == 0 for n in workers):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 
 from gra_common.contract import FAULT_KINDS, INJECT_SERVICE, STATUS_SERVICE, SURFACES
 from gra_common.ros_env import isolated_env, validate_domain_id
@@ -31,6 +30,8 @@ def _call(domain: int, srv_type, name: str, request, timeout: float):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
+    from gra_common.ros_msgs import call_service
+
     env = isolated_env(domain)
     for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
         os.environ[key] = env[key]
@@ -42,18 +43,11 @@ def _call(domain: int, srv_type, name: str, request, timeout: float):
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         client = node.create_client(srv_type, name)
-        deadline = time.monotonic() + timeout
-        while not client.service_is_ready():
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise FaultCliError(f"no {name} service on ROS_DOMAIN_ID={domain} after "
-                                    f"{timeout:g} s: is a graph running there?")
-        future = client.call_async(request)
-        while not future.done():
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise FaultCliError(f"{name}: no answer within {timeout:g} s")
-        return future.result()
+        try:
+            return call_service(node, client, request, timeout, executor=executor)
+        except TimeoutError as exc:
+            raise FaultCliError(f"{exc} on ROS_DOMAIN_ID={domain}: is a graph running there?"
+                                ) from None
     finally:
         rclpy.try_shutdown(context=context)
 
