@@ -20,8 +20,11 @@ $(STAMP): pyproject.toml Makefile $(IFACE_SRCS)
 	bash scripts/build_interfaces.sh $(VENV)
 	touch $(STAMP)
 
+# The main job: the model summary, then the paper's Section 5 (and the mid-flight case) through
+# the node graph, one bag per case and controller, then the replay comparison and its report.
 run: $(STAMP)
 	$(VENV)/bin/gra-sil model
+	$(VENV)/bin/gra-sil reproduce --jobs 2
 
 test: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks bringup

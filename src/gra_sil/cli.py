@@ -6,6 +6,7 @@ Each subcommand is a thin wrapper: parsing here, the work in the packages' cores
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -93,6 +94,41 @@ def _cmd_fault(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gra_sil.sweep import format_table, parse_range, plot_envelope, sweep
+
+    result = sweep(parse_range(args.H), tuple(args.controllers.split(",")), base=args.scenario)
+    print(format_table(result))
+    print(f"envelope plot: {plot_envelope(result, Path(args.out) / 'gust_sweep.png')}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from gra_analysis.replay import replay
+    from gra_sil.reproduce import ReproduceError, run_all
+
+    cases = tuple(args.cases.split(","))
+    controllers = tuple(args.controllers.split(","))
+    start = time.monotonic()
+    print(f"gra-sil reproduce: {len(cases) * len(controllers)} graph runs "
+          f"({', '.join(cases)} x {', '.join(controllers)}), {args.jobs} at a time", flush=True)
+    try:
+        bags = run_all(cases, controllers, jobs=args.jobs, bag_dir=Path(args.bags))
+    except ReproduceError as exc:
+        raise CliError(str(exc)) from None
+    runs_done = time.monotonic()
+    summary = replay(bags, args.out)
+    print(f"graph runs {runs_done - start:.0f} s, analysis {time.monotonic() - runs_done:.0f} s,"
+          f" total {time.monotonic() - start:.0f} s")
+    print(f"report: {summary.index or args.out}")
+    return summary.exit_code
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gra-sil",
@@ -113,6 +149,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--out", metavar="RUN.npz", help="write every signal, one array per topic")
     p.set_defaults(func=_cmd_simulate)
+
+    from gra_analysis.cli import add_play_parser, add_replay_parser
+
+    add_replay_parser(sub)
+    add_play_parser(sub)
+
+    p = sub.add_parser("reproduce", help="the paper's Section 5 through the graph, then replay")
+    p.add_argument("--cases", default="normal,loe,lip,ofc,midflight")
+    p.add_argument("--controllers", default="ftc,sof,ol")
+    p.add_argument("--jobs", type=int, default=2, help="graph runs at once (separate domains)")
+    p.add_argument("--bags", default="bags", help="folder for the bags")
+    p.add_argument("--out", default="reports", help="folder for the report")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="CS-25 tuned-gust sweep: load envelope per controller")
+    p.add_argument("--H", default="9:107:10", help="gust gradients START:STOP:STEP in m")
+    p.add_argument("--controllers", default="ftc,sof,ol", help="comma-separated controllers")
+    p.add_argument("--scenario", default="normal", help="base scenario (its faults apply)")
+    p.add_argument("--out", default="reports", help="folder for gust_sweep.png")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("run", help="run a scenario through the ROS 2 node graph, record a bag")
     p.add_argument("scenario", help="scenario YAML or bundled name")
@@ -150,6 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # One BLAS thread: the solves are small (threads only contend), and results then do not
+    # depend on the thread count, so the loop, the graph and replays agree to the last bit.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func

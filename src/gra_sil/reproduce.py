@@ -1,0 +1,82 @@
+"""``gra-sil reproduce``: the paper's Section 5 through the node graph, then the comparison.
+
+Every (case, controller) pair is one lockstep graph run (``gra-sil run``) recorded to
+``bags/<case>-<controller>.mcap``; ``jobs`` runs go at once, each on its own leased ROS domain
+so they never see each other.  Then the replay analysis writes the metric tables, figures and
+the report.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from gra_common.ros_env import pick_domain_id
+from gra_common.scenario import CONTROLLERS, ScenarioError, resolve_scenario_path
+
+CASES: tuple[str, ...] = ("normal", "loe", "lip", "ofc", "midflight")
+
+
+class ReproduceError(RuntimeError):
+    """A run failed; the message carries its last error lines."""
+
+
+def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
+            jobs: int = 2, bag_dir: Path = Path("bags"), progress: bool = True,
+            timeout: float = 900.0) -> list[Path]:
+    """Run every pair through the graph; returns the bag paths in (case, controller) order."""
+    for case in cases:
+        resolve_scenario_path(case)
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad:
+        raise ScenarioError(f"--controllers: unknown {bad} (known: {list(CONTROLLERS)})")
+    if jobs < 1:
+        raise ScenarioError(f"--jobs: must be >= 1, got {jobs}")
+    bag_dir.mkdir(parents=True, exist_ok=True)
+    queue = [(case, ctrl) for case in cases for ctrl in controllers]
+    bags = [bag_dir / f"{case}-{ctrl}.mcap" for case, ctrl in queue]
+    pending = list(zip(queue, bags, strict=True))
+    running: list[tuple[str, subprocess.Popen, object, float]] = []
+    done = 0
+    start = time.monotonic()
+    tty = progress and sys.stderr.isatty()
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                (case, ctrl), bag = pending.pop(0)
+                lease = pick_domain_id()
+                cmd = [sys.executable, "-m", "gra_sil.cli", "run", case, "--controller", ctrl,
+                       "--bag", str(bag), "--domain", str(int(lease)), "--quiet"]
+                proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                        text=True)
+                running.append((f"{case}/{ctrl}", proc, lease, time.monotonic()))
+            time.sleep(0.2)
+            for item in list(running):
+                name, proc, lease, t0 = item
+                if proc.poll() is None:
+                    if time.monotonic() - t0 > timeout:
+                        proc.kill()
+                    continue
+                running.remove(item)
+                lease.release()
+                err = proc.stderr.read() if proc.stderr else ""
+                if proc.returncode != 0:
+                    raise ReproduceError(f"{name} failed (status {proc.returncode}):\n"
+                                         f"{err[-3000:]}")
+                done += 1
+                if progress:
+                    line = (f"  [{done:2d}/{len(queue)}] {name:16s} done   elapsed "
+                            f"{time.monotonic() - start:6.1f} s")
+                    print(line, file=sys.stderr, flush=True)
+            if tty and running:
+                names = ", ".join(n for n, *_ in running)
+                print(f"\r  running: {names:60s}", end="", file=sys.stderr, flush=True)
+    finally:
+        for _name, proc, lease, _t0 in running:
+            proc.kill()
+            lease.release()
+    if tty:
+        print(file=sys.stderr)
+    return bags
