@@ -1,0 +1,71 @@
+"""One process of the bare rclpy ring used as the graph benchmark's baseline.
+
+``python ring_node.py INDEX COUNT CYCLES``: node INDEX subscribes to ``/ring/i`` and publishes
+``/ring/(i+1) mod COUNT``; node 0 injects the first message, counts CYCLES round trips and
+prints the rate.  Same executor (events executor, spin_once loop), QoS (reliable keep-all) and
+message type (Float64MultiArray of 60 doubles) as the gra-sil nodes.
+"""
+
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, String
+
+from gra_common.ros_msgs import DATA_QOS, LATCHED_QOS
+
+
+def main() -> int:
+    index, count, cycles = (int(a) for a in sys.argv[1:4])
+    rclpy.init()
+    node = Node(f"ring_{index}", start_parameter_services=False, enable_rosout=False)
+    pub = node.create_publisher(Float64MultiArray, f"/ring/hop_{(index + 1) % count}", DATA_QOS)
+    ready = node.create_publisher(String, "/ring/ready", LATCHED_QOS)
+    state = {"n": 0, "t0": 0.0, "ready": set()}
+    msg = Float64MultiArray(data=[0.0] * 60)
+
+    def on_msg(m: Float64MultiArray) -> None:
+        state["got"] = True
+        if index == 0:
+            state["n"] += 1
+            if state["n"] >= cycles:
+                return
+        pub.publish(m)
+
+    node.create_subscription(Float64MultiArray, f"/ring/hop_{index}", on_msg, DATA_QOS)
+    node.create_subscription(String, "/ring/ready", lambda m: state["ready"].add(m.data),
+                             LATCHED_QOS)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    announced, started = 0.0, False
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.01)
+        # Repeated until started, as the gra-sil nodes do (see gra_common.rosnode).
+        if not started and pub.get_subscription_count() >= 1 and (
+            time.monotonic() - announced > 0.25
+        ):
+            ready.publish(String(data=str(index)))
+            announced = time.monotonic()
+        if index != 0:
+            started = state.get("got", False)
+        if index == 0:
+            if not started and len(state["ready"]) == count:
+                started, state["t0"] = True, time.perf_counter()
+                pub.publish(msg)
+            if state["n"] >= cycles:
+                rate = cycles / (time.perf_counter() - state["t0"])
+                print(f"{rate:.1f}", flush=True)
+                break
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        sys.exit(0)  # the benchmark stops the other ring nodes with SIGTERM

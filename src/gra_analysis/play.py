@@ -1,0 +1,382 @@
+"""``gra-sil play``: republish a recorded bag onto a live ROS 2 graph, like ``ros2 bag play``.
+
+The messages go out as recorded: raw CDR payloads (no decode, no re-encode) through rclpy
+publishers of the recorded types, in the recorded (file) order, on the recorded topics
+(``/clock`` included), with the contract's QoS for each topic (reliable keep-all for the
+``/gra`` data topics and ``/clock``, :func:`gra_common.ros_msgs.qos_for_topic`).
+
+Timing: message ``i`` leaves at ``t_wall_0 + (τ_i - τ_0) / rate`` where ``τ`` is the recorded
+log time (simulated time) made non-decreasing in file order; ``rate = 0`` sends as fast as
+possible, still in order.  Before the first message every publisher must be matched by
+``wait_for`` subscribers (discovery is asynchronous: without this the first messages of a
+volatile topic go nowhere).  After the last one the player waits until every reliable
+subscriber has acknowledged everything.
+
+The player joins an isolated domain (:func:`gra_common.ros_env.isolated_env`): the given id,
+else ``$ROS_DOMAIN_ID``, else a free leased one, which it prints so other processes can join.
+
+Only :func:`play` imports rclpy; reading the bag (:func:`scan_bag`, :func:`iter_messages`) and
+the timing (:class:`Pacer`) are plain Python.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import os
+import struct
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gra_common.contract import NAMESPACE
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_PUBLISH_RETRY_S = 30.0  # give up on a publisher that stays blocked this long
+
+
+class PlayError(ValueError):
+    """The bag cannot be played as asked (unreadable, unknown topics or types, no listener)."""
+
+
+@dataclass(frozen=True)
+class PlayOptions:
+    """What ``gra-sil play`` was asked to do (see the module docstring)."""
+
+    bag: str | Path
+    rate: float = 1.0
+    topics: tuple[str, ...] = ()
+    start: float = 0.0
+    domain_id: int | None = None
+    wait_for: int = 1
+    wait_timeout: float = 30.0
+    ack_timeout: float = 30.0
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.rate, int | float) and math.isfinite(self.rate) and self.rate >= 0):
+            raise PlayError(f"rate must be a finite number >= 0 (0: as fast as possible), "
+                            f"got {self.rate!r}")
+        if not (math.isfinite(self.start) and self.start >= 0):
+            raise PlayError(f"start must be a time >= 0 in seconds, got {self.start!r}")
+        if isinstance(self.wait_for, bool) or not isinstance(self.wait_for, int) \
+                or self.wait_for < 0:
+            raise PlayError(f"wait_for must be an integer >= 0, got {self.wait_for!r}")
+        for name in ("wait_timeout", "ack_timeout"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise PlayError(f"{name} must be > 0 s, got {value!r}")
+
+
+@dataclass
+class BagIndex:
+    """Channels of a bag (topic -> message type), message counts and the first log time."""
+
+    types: dict[str, str]
+    counts: dict[str, int]
+    first_ns: int | None
+    truncated: bool
+
+
+@dataclass
+class PlayResult:
+    """What was published."""
+
+    bag: Path
+    domain_id: int
+    published: dict[str, int] = field(default_factory=dict)
+    wall_time: float = 0.0
+    sim_span: float = 0.0
+    truncated: bool = False
+
+    @property
+    def total(self) -> int:
+        return sum(self.published.values())
+
+    def describe(self) -> str:
+        speed = f", {self.sim_span / self.wall_time:.2f}x real time" if self.wall_time > 0 else ""
+        head = (f"played {self.total:,} messages of {len(self.published)} topics from "
+                f"{self.bag.name} on ROS_DOMAIN_ID={self.domain_id}: {self.sim_span:.3f} s of "
+                f"recorded time in {self.wall_time:.3f} s{speed}")
+        note = " (bag truncated: played what was recovered)" if self.truncated else ""
+        return head + note
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+# ---------------------------------------------------------------------------------------------
+
+
+def _records(path: Path) -> Iterator[Any]:
+    """MCAP records in file order; stops quietly at the damaged end of a truncated file."""
+    from mcap.exceptions import McapError
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as fh:
+        if fh.read(len(_MCAP_MAGIC)) != _MCAP_MAGIC:
+            raise PlayError(f"{path}: not an MCAP file (no MCAP magic)")
+        fh.seek(0)
+        reader = StreamReader(fh, validate_crcs=False)
+        try:
+            yield from reader.records
+        except (McapError, EOFError, ValueError, OSError, MemoryError, struct.error):
+            return
+
+
+def scan_bag(path: str | Path) -> BagIndex:
+    """One pass over the bag: channel types, per-topic counts, first log time, truncation.
+
+    Raises
+    ------
+    PlayError
+        If the file is missing or not MCAP.
+    """
+    from mcap.records import Channel, Footer, Message, Schema
+
+    p = Path(path)
+    if not p.is_file():
+        raise PlayError(f"bag {p} does not exist")
+    schemas: dict[int, str] = {}
+    channels: dict[int, str] = {}
+    types: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    first: int | None = None
+    footer = False
+    for rec in _records(p):
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec.name
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec.topic
+            types[rec.topic] = schemas.get(rec.schema_id, "")
+            counts.setdefault(rec.topic, 0)
+        elif isinstance(rec, Message):
+            topic = channels.get(rec.channel_id)
+            if topic is not None:
+                counts[topic] += 1
+                first = rec.log_time if first is None else min(first, rec.log_time)
+        elif isinstance(rec, Footer):
+            footer = True
+    return BagIndex(types, counts, first, truncated=not footer)
+
+
+def iter_messages(path: str | Path, topics: Sequence[str]) -> Iterator[tuple[str, int, bytes]]:
+    """``(topic, log_time_ns, cdr_payload)`` of the given topics, in file (recorded) order."""
+    from mcap.records import Channel, Message
+
+    wanted = set(topics)
+    channels: dict[int, str] = {}
+    for rec in _records(Path(path)):
+        if isinstance(rec, Channel):
+            channels[rec.id] = rec.topic
+        elif isinstance(rec, Message):
+            topic = channels.get(rec.channel_id)
+            if topic in wanted:
+                yield topic, rec.log_time, bytes(rec.data)
+
+
+class Pacer:
+    """Send offsets of recorded messages: ``(τ_i - τ_0) / rate`` seconds after the first.
+
+    ``τ`` is the running maximum of the log times in file order, so a message logged earlier
+    than one before it goes out at once and the recorded order is kept; ``rate = 0`` gives 0
+    for every message (as fast as possible).
+    """
+
+    def __init__(self, rate: float) -> None:
+        if not (math.isfinite(rate) and rate >= 0):
+            raise PlayError(f"rate must be a finite number >= 0, got {rate!r}")
+        self.rate = float(rate)
+        self.first_ns: int | None = None
+        self.last_ns = 0
+
+    def offset(self, log_ns: int) -> float:
+        """Offset (s) after the first message at which this one is due."""
+        if self.first_ns is None:
+            self.first_ns = self.last_ns = int(log_ns)
+        self.last_ns = max(self.last_ns, int(log_ns))
+        if self.rate == 0:
+            return 0.0
+        return (self.last_ns - self.first_ns) * 1e-9 / self.rate
+
+    @property
+    def span(self) -> float:
+        """Recorded time (s) covered so far."""
+        return 0.0 if self.first_ns is None else (self.last_ns - self.first_ns) * 1e-9
+
+
+def select_topics(index: BagIndex, topics: Sequence[str]) -> list[str]:
+    """The recorded topics to play: all, or the requested ones (``gra/...`` or ``/gra/...``).
+
+    Raises
+    ------
+    PlayError
+        If a requested topic is not in the bag.
+    """
+    if not topics:
+        return [t for t in index.types if index.counts.get(t, 0) > 0]
+    chosen = []
+    for raw in topics:
+        name = raw if raw.startswith("/") else f"/{raw}"
+        if name not in index.types and f"{NAMESPACE}{name}" in index.types:
+            name = f"{NAMESPACE}{name}"
+        if name not in index.types:
+            raise PlayError(f"topic {raw!r} is not in the bag (it has "
+                            f"{', '.join(sorted(index.types))})")
+        chosen.append(name)
+    return list(dict.fromkeys(chosen))
+
+
+def _message_class(msgtype: str) -> Any:
+    parts = msgtype.strip("/").split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or parts[1] != "msg":
+        raise PlayError(f"recorded type {msgtype!r} is not of the form pkg/msg/Type")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError):
+        raise PlayError(f"message type {msgtype} is not installed here") from None
+
+
+def _qos(topic: str) -> Any:
+    from rclpy.qos import QoSProfile
+
+    from gra_common.ros_msgs import DATA_QOS, PackError, qos_for_topic
+
+    if topic.startswith(NAMESPACE + "/"):
+        try:
+            return qos_for_topic(topic)
+        except PackError:
+            return DATA_QOS
+    try:
+        return qos_for_topic(topic)
+    except PackError:
+        return QoSProfile(depth=100)
+
+
+# ---------------------------------------------------------------------------------------------
+# Publishing
+# ---------------------------------------------------------------------------------------------
+
+
+def _publish(pub: Any, data: bytes, topic: str) -> None:
+    """Publish raw CDR, retrying while a keep-all writer's history is full (back-pressure)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    errors = (rclpy_implementation.RCLError, rclpy_implementation.RMWError)
+    deadline = None
+    while True:
+        try:
+            pub.publish(data)
+            return
+        except errors as exc:
+            now = time.monotonic()
+            deadline = deadline or now + _PUBLISH_RETRY_S
+            if now > deadline:
+                raise PlayError(f"publishing on {topic} kept failing: {exc}") from None
+            time.sleep(0.005)
+
+
+def play(opts: PlayOptions) -> PlayResult:
+    """Play a bag onto the graph of one ROS domain (see the module docstring).
+
+    Raises
+    ------
+    PlayError
+        On an unreadable bag, an unknown topic or type, subscribers that do not appear within
+        ``wait_timeout`` or acknowledgements that do not arrive within ``ack_timeout``.
+    """
+    from gra_common.ros_env import DomainError, isolated_env
+
+    path = Path(opts.bag)
+    index = scan_bag(path)
+    topics = select_topics(index, opts.topics)
+    if not topics:
+        raise PlayError(f"{path.name}: no messages to play")
+    classes = {t: _message_class(index.types[t]) for t in topics}
+    try:
+        env = isolated_env(opts.domain_id)
+    except DomainError as exc:
+        raise PlayError(str(exc)) from None
+    os.environ.update(env)
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    domain = int(env["ROS_DOMAIN_ID"])
+
+    import rclpy
+    from rclpy.duration import Duration
+
+    from gra_common.ros_msgs import FAST_NODE_KWARGS
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("gra_player", context=context, **FAST_NODE_KWARGS)
+    result = PlayResult(bag=path, domain_id=domain, truncated=index.truncated)
+    try:
+        pubs = {t: node.create_publisher(classes[t], t, _qos(t)) for t in topics}
+        if opts.progress:
+            print(f"gra-sil play: {path.name} on ROS_DOMAIN_ID={domain}: waiting for "
+                  f"{opts.wait_for} subscriber(s) on each of {len(pubs)} topics", flush=True)
+        _wait_for_subscribers(pubs, opts.wait_for, opts.wait_timeout)
+        result.published = dict.fromkeys(topics, 0)
+        start_ns = (index.first_ns or 0) + int(round(opts.start * 1e9))
+        pacer = Pacer(opts.rate)
+        wall0 = None
+        last_note = time.monotonic()
+        for topic, log_ns, data in iter_messages(path, topics):
+            if log_ns < start_ns:
+                continue
+            offset = pacer.offset(log_ns)
+            if wall0 is None:
+                wall0 = time.monotonic()
+            delay = wall0 + offset - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            _publish(pubs[topic], data, topic)
+            result.published[topic] += 1
+            if opts.progress and time.monotonic() - last_note > 1.0:
+                last_note = time.monotonic()
+                print(f"gra-sil play: t = {(pacer.last_ns - (index.first_ns or 0)) * 1e-9:.3f} "
+                      f"s, {result.total:,} messages", flush=True)
+        result.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
+        result.sim_span = pacer.span
+        unacked = [t for t, p in pubs.items()
+                   if not p.wait_for_all_acked(Duration(seconds=opts.ack_timeout))]
+        if unacked:
+            raise PlayError(f"subscribers did not acknowledge everything within "
+                            f"{opts.ack_timeout:g} s on {', '.join(unacked)}")
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return result
+
+
+def _wait_for_subscribers(pubs: dict[str, Any], wanted: int, timeout: float) -> None:
+    if wanted == 0:
+        return
+    deadline = time.monotonic() + timeout
+    while True:
+        short = {t: p.get_subscription_count() for t, p in pubs.items()}
+        short = {t: n for t, n in short.items() if n < wanted}
+        if not short:
+            return
+        if time.monotonic() > deadline:
+            detail = ", ".join(f"{t} ({n})" for t, n in sorted(short.items()))
+            raise PlayError(
+                f"no {wanted} subscriber(s) after {timeout:g} s on: {detail}; start the "
+                "listeners on the same ROS_DOMAIN_ID, choose --topics, or pass --wait-for 0"
+            )
+        time.sleep(0.01)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m gra_analysis.play BAG ...`` (the same as ``gra-sil play``)."""
+    from gra_analysis.cli import main as cli_main
+
+    return cli_main(["play", *(sys.argv[1:] if argv is None else argv)])
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
