@@ -61,3 +61,17 @@ class Controller(Protocol):
     ) -> tuple[np.ndarray, np.ndarray]: ...
 
     def reset(self) -> None: ...
+
+
+class StaticLaw:
+    """Base of the controllers without integral action or memory (SOF, OL): they keep no
+    integral states, so the observer's ``x_c`` is zero, and there is nothing to reset."""
+
+    uses_observer = False
+
+    @property
+    def x_c(self) -> np.ndarray:
+        return np.zeros(2)
+
+    def reset(self) -> None:
+        """A static law has no state."""

@@ -4,25 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from gra_controller.base import reference_row_without_model
+from gra_controller.base import StaticLaw, reference_row_without_model
 from gra_plant.model import INPUT_NAMES
 
 
-class OpenLoopController:
+class OpenLoopController(StaticLaw):
     """Zero commands; same ``step`` signature as the other controllers (it ignores inputs)."""
 
     name = "ol"
-    uses_observer = False
 
     def __init__(self, theta_r: float = 0.0, alpha_r: float = 0.0) -> None:
         self._row = reference_row_without_model(theta_r, alpha_r)
-
-    @property
-    def x_c(self) -> np.ndarray:
-        return np.zeros(2)
-
-    def reset(self) -> None:
-        """Nothing to reset."""
 
     def step(
         self,

@@ -40,7 +40,7 @@ from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import minimize
 
 from gra_common.design import DesignError, as_vector, check_dt, spectral_radius
-from gra_controller.base import reference_row_without_model
+from gra_controller.base import StaticLaw, reference_row_without_model
 from gra_controller.design_model import DesignModel
 from gra_plant.model import SENSOR_NAMES
 
@@ -185,7 +185,7 @@ class _Problem:
         return J, grad.ravel()
 
 
-class SOFController:
+class SOFController(StaticLaw):
     """The SOF baseline; build it with :meth:`design`.
 
     Attributes
@@ -197,7 +197,6 @@ class SOFController:
     """
 
     name = "sof"
-    uses_observer = False
 
     def __init__(self) -> None:  # pragma: no cover - use SOFController.design
         raise TypeError("use SOFController.design(design_model, dt, params)")
@@ -385,13 +384,6 @@ class SOFController:
             pass  # a read-only cache only costs a re-optimisation next time
 
     # -- run --------------------------------------------------------------------------------
-    @property
-    def x_c(self) -> np.ndarray:
-        return np.zeros(2)
-
-    def reset(self) -> None:
-        """Static law: nothing to reset."""
-
     def step(
         self,
         k: int,
