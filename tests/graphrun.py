@@ -16,7 +16,7 @@ from gra_common.ros_env import pick_domain_id
 GRA_SIL = [sys.executable, "-m", "gra_sil.cli"]
 
 
-def test_env() -> dict[str, str]:
+def child_env() -> dict[str, str]:
     """The test's environment without any inherited ROS domain (each run gets its own)."""
     env = dict(os.environ)
     env.pop("ROS_DOMAIN_ID", None)
@@ -30,7 +30,7 @@ def start_run(scenario: str, controller: str, bag: Path, *extra: str) -> tuple[s
     lease = pick_domain_id()
     cmd = [*GRA_SIL, "run", scenario, "--controller", controller, "--bag", str(bag),
            "--domain", str(int(lease)), "--quiet", *extra]
-    proc = subprocess.Popen(cmd, env=test_env(), stdout=subprocess.PIPE,
+    proc = subprocess.Popen(cmd, env=child_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     return proc, int(lease), lease
 
@@ -61,7 +61,7 @@ def run_info(bag: Path, timeout: float = 60.0) -> dict:
 
 
 def fault_cli(domain: int, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
-    return subprocess.run([*GRA_SIL, "fault", *args, "--domain", str(domain)], env=test_env(),
+    return subprocess.run([*GRA_SIL, "fault", *args, "--domain", str(domain)], env=child_env(),
                           capture_output=True, text=True, timeout=timeout)
 
 
