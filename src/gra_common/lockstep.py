@@ -10,8 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from gra_common.contract import Topic
 
 
 @dataclass
@@ -121,3 +125,14 @@ class ComputeStats:
         """The ``q``-th percentile in seconds (0.0 before the first step)."""
         n = min(self._n, len(self._t))
         return float(np.percentile(self._t[:n], q)) if n else 0.0
+
+
+class StepError(RuntimeError):
+    """A row arrived for the wrong step: in lockstep a gap or repeat is an error, never silent."""
+
+
+def check_step(topic: Topic, row: np.ndarray, expected_k: int) -> None:
+    """Raise :class:`StepError` unless ``row`` is for step ``expected_k``."""
+    k = int(row[0])
+    if k != expected_k or row[0] != k:
+        raise StepError(f"{topic.name}: expected step {expected_k}, got {row[0]!r}")

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from gra_common.contract import OBSERVER_FAULTS, OBSERVER_STATE, SENSORS, SURFACES
+from gra_common.lockstep import check_step
 from gra_common.scenario import CONTROLLERS, Scenario, ScenarioError
 from gra_controller.design_model import DesignModel, Servo
 from gra_plant.model import SENSOR_NAMES, StateSpaceModel
-from gra_plant.runtime import check_step
 
 _N = len(SURFACES)
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from gra_common.contract import COMMAND, SURFACES
+from gra_common.lockstep import check_step
 from gra_common.scenario import FaultEvent, Scenario
-from gra_plant.runtime import check_step
 
 
 class FaultRuntime:

@@ -7,11 +7,11 @@ import math
 import numpy as np
 
 from gra_common.contract import COMMAND, REFERENCE, SENSORS, SURFACES
+from gra_common.lockstep import check_step
 from gra_common.scenario import Scenario
 from gra_controller.design_model import DesignModel
 from gra_controller.runtime import design_model_for, sensor_std
 from gra_plant.model import StateSpaceModel
-from gra_plant.runtime import check_step
 
 _XC = [REFERENCE.columns().index(f) for f in ("x_c_theta", "x_c_alpha")]
 

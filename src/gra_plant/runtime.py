@@ -10,12 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from gra_common.contract import DEFLECTION, GUST, LOADS, SENSORS, STATE, Topic
+from gra_common.lockstep import check_step
 from gra_common.scenario import Scenario, ScenarioError
 from gra_plant.model import LOAD_NAMES, SENSOR_NAMES, StateSpaceModel
-
-
-class StepError(RuntimeError):
-    """A row arrived for the wrong step: in lockstep a gap or repeat is an error, never silent."""
 
 
 def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
@@ -45,13 +42,6 @@ def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
     if not scenario.perturb:
         return nominal, nominal
     return nominal, build_model(config, perturb=dict(scenario.perturb))
-
-
-def check_step(topic: Topic, row: np.ndarray, expected_k: int) -> None:
-    """Raise :class:`StepError` unless ``row`` is for step ``expected_k``."""
-    k = int(row[0])
-    if k != expected_k or row[0] != k:
-        raise StepError(f"{topic.name}: expected step {expected_k}, got {row[0]!r}")
 
 
 class PlantRuntime:

@@ -8,6 +8,7 @@ against it value for value.  It is also the speed limit the graph is measured ag
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,7 +58,7 @@ class RunResult:
         for key, arr in self.arrays.items():
             data[key] = arr
             data[f"{key}:fields"] = np.array(self.fields[key])
-        data["scenario_json"] = np.array(__import__("json").dumps(self.scenario.to_dict()))
+        data["scenario_json"] = np.array(json.dumps(self.scenario.to_dict()))
         data["controller"] = np.array(self.controller)
         path = Path(path)
         np.savez(path, **data)
