@@ -52,11 +52,50 @@ class NodeSetupError(Exception):
     """A node cannot start (bad parameter, bad scenario); printed as one line, exit status 2."""
 
 
-def _descriptor(text: str, lo: float | None = None, hi: float | None = None) -> ParameterDescriptor:
+def param_descriptor(
+    text: str, lo: float | None = None, hi: float | None = None
+) -> ParameterDescriptor:
+    """A read-only parameter descriptor, with a floating-point range when bounds are given."""
     desc = ParameterDescriptor(description=text, read_only=True)
     if lo is not None and hi is not None:
         desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
     return desc
+
+
+class ReadyAnnouncer:
+    """One participant's part in the start barrier: announce itself on ``/gra/ready``.
+
+    The announcement is repeated every :data:`ANNOUNCE_PERIOD` s until the run is under way: a
+    single transient-local sample, delivered when a late reader matches, was sometimes never
+    handed to the callback by the event-driven executor, while a live sample is.  While the
+    participant's own endpoints are not matched yet, it says what it waits for every 5 s, so a
+    stuck start explains itself in the log.
+    """
+
+    def __init__(self, node: Node, name: str) -> None:
+        self.name = name
+        self._pub = node.create_publisher(String, READY_TOPIC, LATCHED_QOS)
+        self._logger = node.get_logger()
+        self._last_announce = -math.inf
+        self._last_wait_log = time.monotonic()
+
+    def tick(self, started: bool, waiting: list[str]) -> None:
+        """Announce (at most every period) unless ``started``; ``waiting`` blocks it."""
+        now = time.monotonic()
+        if started or now - self._last_announce < ANNOUNCE_PERIOD:
+            return
+        if waiting:
+            self.log_waiting(waiting)
+            return
+        self._last_announce = now
+        self._pub.publish(String(data=self.name))
+
+    def log_waiting(self, what: list[str]) -> None:
+        """Log what the barrier still waits for, at most every 5 s."""
+        now = time.monotonic()
+        if what and now - self._last_wait_log > 5.0:
+            self._last_wait_log = now
+            self._logger.warning("waiting for: " + "; ".join(what))
 
 
 class GraNode(Node):
@@ -85,7 +124,6 @@ class GraNode(Node):
         self.finished = False
         self.steps_done = 0
         self.extra_status: dict[str, str] = {}
-        self._last_announce = -math.inf
         self._wall_start = time.perf_counter()
         self.pubs: dict[Topic, rclpy.publisher.Publisher] = {
             topic: self.create_publisher(Float64MultiArray, topic.name, DATA_QOS)
@@ -98,8 +136,7 @@ class GraNode(Node):
             )
             for topic in consumed_by(role)
         }
-        self._last_wait_log = time.monotonic()
-        self.ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
+        self.announcer = ReadyAnnouncer(self, role)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
 
     def lock_parameters(self) -> None:
@@ -109,18 +146,18 @@ class GraNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------
     def _read_parameters(self) -> Scenario:
-        self.declare_parameter("scenario", "normal", _descriptor("scenario YAML path or name"))
+        self.declare_parameter("scenario", "normal", param_descriptor("scenario YAML path or name"))
         self.declare_parameter(
-            "rate", 0.0, _descriptor("step rate Hz (0: scenario's)", 0.0, 5000.0)
+            "rate", 0.0, param_descriptor("step rate Hz (0: scenario's)", 0.0, 5000.0)
         )
         self.declare_parameter(
-            "duration", 0.0, _descriptor("simulated seconds (0: scenario's)", 0.0, 36000.0)
+            "duration", 0.0, param_descriptor("simulated seconds (0: scenario's)", 0.0, 36000.0)
         )
-        self.declare_parameter("clock", "lockstep", _descriptor("lockstep | realtime"))
+        self.declare_parameter("clock", "lockstep", param_descriptor("lockstep | realtime"))
         self.declare_parameter(
-            "speed", 0.0, _descriptor("lockstep pacing, x real time (0: unpaced)", 0.0, 1000.0)
+            "speed", 0.0, param_descriptor("lockstep pacing, x real time (0: unpaced)", 0.0, 1000.0)
         )
-        self.declare_parameter("record", True, _descriptor("a recorder takes part in the run"))
+        self.declare_parameter("record", True, param_descriptor("a recorder takes part in the run"))
         clock = self.get_parameter("clock").value
         if clock not in CLOCK_MODES:
             raise NodeSetupError(
@@ -190,31 +227,14 @@ class GraNode(Node):
         return not self.unmatched()
 
     def log_waiting(self, what: list[str]) -> None:
-        """Say what the start barrier still waits for, every 5 s, so a stuck start explains
-        itself in the node's log."""
-        now = time.monotonic()
-        if what and now - self._last_wait_log > 5.0:
-            self._last_wait_log = now
-            self.get_logger().warning("waiting for: " + "; ".join(what))
+        """Say what the start barrier still waits for (at most every 5 s)."""
+        self.announcer.log_waiting(what)
 
     def tick(self) -> None:
-        """Called between spins: announce readiness once matched (nodes may extend).
-
-        The announcement is repeated every 0.25 s until the first input arrives: a single
-        transient-local sample, delivered when a late reader matches, can be missed by an
-        event-driven executor, while a live sample is not.
-        """
-        if self.sync.next_step > 0 or self.sync.pending:
-            return
-        now = time.monotonic()
-        if now - self._last_announce < ANNOUNCE_PERIOD:
-            return
-        waiting = self.unmatched()
-        if waiting:
-            self.log_waiting(waiting)
-            return
-        self._last_announce = now
-        self.ready_pub.publish(String(data=self.role))
+        """Called between spins: announce readiness once matched, until the first input
+        arrives (see :class:`ReadyAnnouncer`); nodes may extend."""
+        started = self.sync.next_step > 0 or self.sync.pending > 0
+        self.announcer.tick(started, [] if started else self.unmatched())
 
     # -- health -------------------------------------------------------------------------------
     def publish_diagnostics(self, final: bool = False) -> None:

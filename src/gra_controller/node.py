@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gra_common.contract import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
-from gra_common.rosnode import GraNode, NodeSetupError, _descriptor, run_node
+from gra_common.rosnode import GraNode, NodeSetupError, param_descriptor, run_node
 from gra_common.scenario import CONTROLLERS
 from gra_controller.runtime import ControllerRuntime
 from gra_plant.runtime import plant_models
@@ -16,7 +16,7 @@ class ControllerNode(GraNode):
         super().__init__(
             "controller", {SENSORS.key: 0, OBSERVER_STATE.key: 0, OBSERVER_FAULTS.key: 0}
         )
-        self.declare_parameter("mode", "ftc", _descriptor("ftc | sof | ol"))
+        self.declare_parameter("mode", "ftc", param_descriptor("ftc | sof | ol"))
         mode = self.get_parameter("mode").value
         if mode not in CONTROLLERS:
             raise NodeSetupError(

@@ -26,7 +26,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 
 from gra_common.bag import BagWriter, multiarray_row_time
 from gra_common.contract import (
@@ -34,10 +34,9 @@ from gra_common.contract import (
     DIAGNOSTICS_TOPIC,
     FAULT_EVENTS_TOPIC,
     PUBLISHER,
-    READY_TOPIC,
 )
-from gra_common.ros_msgs import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS
-from gra_common.rosnode import ANNOUNCE_PERIOD
+from gra_common.ros_msgs import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
+from gra_common.rosnode import ReadyAnnouncer
 from gra_common.scenario import load_scenario
 
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
@@ -64,14 +63,12 @@ class RecorderNode(Node):
         self.rows = 0
         self.sim_ns = 0
         self._last_msg = time.monotonic()
-        self._last_announce = -float("inf")
-        self.ready_pub = self.create_publisher(String, READY_TOPIC, LATCHED_QOS)
+        self.announcer = ReadyAnnouncer(self, "recorder")
         self.data_subs = {
             topic.name: self._subscribe(Float64MultiArray, FLOAT64_MULTIARRAY, topic.name,
                                         DATA_QOS, True)
             for topic in PUBLISHER
         }
-        self._last_wait_log = time.monotonic()
         self._subscribe(Clock, "rosgraph_msgs/msg/Clock", CLOCK_TOPIC, CLOCK_QOS, False)
         self._subscribe(DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray",
                         DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS, False)
@@ -113,19 +110,11 @@ class RecorderNode(Node):
         return self.create_subscription(msg_type, topic, callback, qos, raw=True)
 
     def tick(self) -> None:
-        # Repeated until data flows, for the reason given in gra_common.rosnode.GraNode.tick.
-        now = time.monotonic()
         # Only data rows mean the run has started: fault events arrive before step 0.
-        if self.rows > 0 or now - self._last_announce < ANNOUNCE_PERIOD:
-            return
         # DDS matching, not the ROS graph cache (which can miss entries under load).
-        waiting = [t for t, sub in self.data_subs.items() if sub.get_publisher_count() < 1]
-        if not waiting:
-            self._last_announce = now
-            self.ready_pub.publish(String(data="recorder"))
-        elif now - self._last_wait_log > 5.0:
-            self._last_wait_log = time.monotonic()
-            self.get_logger().warning("waiting for publishers of: " + ", ".join(waiting))
+        waiting = [f"{t} (no publisher)" for t, sub in self.data_subs.items()
+                   if sub.get_publisher_count() < 1]
+        self.announcer.tick(self.rows > 0, waiting)
 
     def close(self) -> None:
         self.writer.close()

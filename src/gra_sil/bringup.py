@@ -26,9 +26,9 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gra_common.contract import DIAGNOSTICS_TOPIC, INJECT_SERVICE, NODES, READY_TOPIC
+from gra_common.contract import DIAGNOSTICS_TOPIC, INJECT_SERVICE, NODES
 from gra_common.ros_env import DomainLease, isolated_env, pick_domain_id, validate_domain_id
-from gra_common.rosnode import ANNOUNCE_PERIOD, CLOCK_MODES
+from gra_common.rosnode import CLOCK_MODES, ReadyAnnouncer
 from gra_common.scenario import CONTROLLERS, Scenario, load_scenario, resolve_scenario_path
 
 #: Process start order: consumers first, the time master last.
@@ -223,9 +223,8 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
     from gra_interfaces.srv import InjectFault
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from std_msgs.msg import String
 
-    from gra_common.ros_msgs import DIAGNOSTICS_QOS, LATCHED_QOS, call_service
+    from gra_common.ros_msgs import DIAGNOSTICS_QOS, call_service
 
     node = Node("gra_bringup", context=context, start_parameter_services=False,
                 enable_rosout=False)
@@ -241,7 +240,7 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
             diagnostics[st.name.removeprefix("gra/")] = values
 
     node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diag, DIAGNOSTICS_QOS)
-    ready_pub = node.create_publisher(String, READY_TOPIC, LATCHED_QOS)
+    announcer = ReadyAnnouncer(node, "bringup")
     client = node.create_client(InjectFault, INJECT_SERVICE)
     deadline = time.monotonic() + opts.timeout
 
@@ -285,14 +284,12 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
         if not resp.success:
             raise GraphError(f"scenario fault {event.surface}/{event.kind} refused: {resp.message}")
     start = time.monotonic()
-    last_print = last_announce = -math.inf
+    last_print = -math.inf
     workers = list(NODES)
     tty = opts.progress and sys.stderr.isatty()
     while True:
-        if "plant" not in diagnostics and time.monotonic() - last_announce > ANNOUNCE_PERIOD:
-            # Repeated until the plant reports: see gra_common.rosnode.GraNode.tick.
-            last_announce = time.monotonic()
-            ready_pub.publish(String(data="bringup"))
+        # The scenario's faults are in: announce until the plant reports.
+        announcer.tick("plant" in diagnostics, [])
         executor.spin_once(timeout_sec=0.05)
         check_procs()
         if all(procs[n].poll() == 0 for n in workers):
