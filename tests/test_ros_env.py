@@ -10,6 +10,8 @@ import pytest
 
 from gra_common.ros_env import (
     DEFAULT_DOMAIN_RANGE,
+    FASTDDS_PROFILES,
+    FASTDDS_PROFILES_VAR,
     DomainError,
     DomainLease,
     domain_ports,
@@ -34,6 +36,38 @@ def test_isolated_env_sets_the_isolation_variables_without_touching_the_base():
     assert "ROS_LOCALHOST_ONLY" not in env
     assert env["PATH"] == "/usr/bin"
     assert base == {"PATH": "/usr/bin", "ROS_LOCALHOST_ONLY": "1", "RMW_IMPLEMENTATION": "rmw_x"}
+
+
+def test_isolated_env_names_the_packaged_fastdds_profile_unless_the_user_has_one():
+    assert isolated_env(17, {})[FASTDDS_PROFILES_VAR] == str(FASTDDS_PROFILES)
+    own = {FASTDDS_PROFILES_VAR: "/etc/my_profiles.xml"}
+    assert isolated_env(17, own)[FASTDDS_PROFILES_VAR] == "/etc/my_profiles.xml"
+
+
+def test_the_fastdds_profile_sets_a_short_default_writer_heartbeat():
+    import xml.etree.ElementTree as ET
+
+    ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(FASTDDS_PROFILES).getroot()
+    writers = root.findall("p:data_writer", ns)
+    assert [w.get("is_default_profile") for w in writers] == ["true"]
+    hb = writers[0].find("p:times/p:heartbeatPeriod", ns)
+    period = int(hb.find("p:sec", ns).text) + int(hb.find("p:nanosec", ns).text) * 1e-9
+    # Fast DDS's own default is 3 s, which every run used to wait out at its end.
+    assert 0.0 < period <= 0.1
+
+
+def test_fastdds_loads_the_profile_without_a_parser_error():
+    code = ("import rclpy\nfrom std_msgs.msg import String\nrclpy.init()\n"
+            "n = rclpy.create_node('profile_check')\nn.create_publisher(String, 'p', 10)\n"
+            "n.destroy_node()\nrclpy.shutdown()\nprint('ok')\n")
+    with pick_domain_id() as lease:
+        done = subprocess.run([sys.executable, "-c", code], env=isolated_env(lease),
+                              capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"
+    # A malformed file is reported by Fast DDS as "[XMLPARSER Error] ..." and then ignored.
+    assert "XMLPARSER" not in done.stderr, done.stderr
 
 
 def test_isolated_env_keeps_the_users_nonzero_domain():

@@ -33,6 +33,10 @@ DOMAIN_ID_MAX = 232
 DEFAULT_DOMAIN_RANGE: tuple[int, int] = (100, 232)
 DEFAULT_LOCK_DIR = Path("/tmp/gra-sil-domains")
 RMW_IMPLEMENTATION = "rmw_fastrtps_cpp"
+#: Fast DDS profile file of gra-sil processes (a 50 ms reliable-writer heartbeat; see the file).
+FASTDDS_PROFILES = Path(__file__).resolve().parent / "data" / "fastdds_profiles.xml"
+#: The variable Fast DDS 2.x reads its default profile file from.
+FASTDDS_PROFILES_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
 DISCOVERY_RANGES: tuple[str, ...] = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 # RTPS well-known ports (DDSI-RTPS 2.x, 9.6.1.1): port base PB=7400 and domain gain DG=250.
@@ -253,8 +257,10 @@ def isolated_env(
     Returns
     -------
     dict
-        With ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``RMW_IMPLEMENTATION`` set
-        and the deprecated ``ROS_LOCALHOST_ONLY`` removed (it would override the range).
+        With ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``RMW_IMPLEMENTATION`` set,
+        the deprecated ``ROS_LOCALHOST_ONLY`` removed (it would override the range), and
+        ``FASTRTPS_DEFAULT_PROFILES_FILE`` pointing at :data:`FASTDDS_PROFILES` unless the base
+        environment names a profile file of its own.
 
     Raises
     ------
@@ -280,4 +286,6 @@ def isolated_env(
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
     env["RMW_IMPLEMENTATION"] = RMW_IMPLEMENTATION
     env.pop("ROS_LOCALHOST_ONLY", None)
+    if not env.get(FASTDDS_PROFILES_VAR):
+        env[FASTDDS_PROFILES_VAR] = str(FASTDDS_PROFILES)
     return env
