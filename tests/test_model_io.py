@@ -197,3 +197,26 @@ def test_bad_meta_json_and_complex_matrices_are_refused(tmp_path):
         StateSpaceModel.load(path)
     with pytest.raises(ModelError, match="complex"):
         StateSpaceModel.from_arrays(dict(good, A=np.asarray(good["A"]) + 1j))
+
+
+def test_run_models_file_gives_the_built_models_exactly_and_refuses_a_foreign_scenario(tmp_path):
+    from gra_common.scenario import ScenarioError, load_scenario
+    from gra_plant.runtime import plant_models, run_models, save_models
+
+    scenario = load_scenario("lip")
+    stiffer = scenario.with_overrides(perturb={"stiffness_scale": 1.05})
+    built = plant_models(scenario)
+    path = save_models(tmp_path / "models.npz", scenario, built)
+    loaded = run_models(scenario, path)
+    for b, m in zip(built, loaded, strict=True):
+        for key in ("A", "B", "Bg", "C", "Dg"):
+            assert np.array_equal(getattr(b, key), getattr(m, key))
+        assert b.state_names == m.state_names and b.output_names == m.output_names
+        assert m.meta["flight_condition"] == b.meta["flight_condition"]
+    with pytest.raises(ScenarioError, match="was written for"):
+        run_models(stiffer, path)
+    (tmp_path / "junk.npz").write_text("not a zip")
+    with pytest.raises(ScenarioError, match="not a gra-sil models file"):
+        run_models(scenario, tmp_path / "junk.npz")
+    with pytest.raises(ScenarioError, match="not a gra-sil models file"):
+        run_models(scenario, tmp_path / "missing.npz")

@@ -23,6 +23,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
@@ -111,18 +112,17 @@ class GraNode(Node):
     """
 
     def __init__(self, role: str, offsets: Mapping[str, int]) -> None:
-        super().__init__(
-            f"gra_{role}",
-            start_parameter_services=False,
-            enable_rosout=False,
-            parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)],
-        )
+        # No use_sim_time: its /clock subscription would wake every node once more per step
+        # for nothing; a node knows the simulated time of the step it is computing.
+        super().__init__(f"gra_{role}", start_parameter_services=False, enable_rosout=False)
         self.role = role
         self.scenario = self._read_parameters()
         self.stats = ComputeStats()
         self.sync = StepSync(dict(offsets))
         self.finished = False
         self.steps_done = 0
+        #: Simulated time of the latest step computed (stamps diagnostics and events).
+        self.sim_time = 0.0
         self.extra_status: dict[str, str] = {}
         self._wall_start = time.perf_counter()
         self.pubs: dict[Topic, rclpy.publisher.Publisher] = {
@@ -158,6 +158,10 @@ class GraNode(Node):
             "speed", 0.0, param_descriptor("lockstep pacing, x real time (0: unpaced)", 0.0, 1000.0)
         )
         self.declare_parameter("record", True, param_descriptor("a recorder takes part in the run"))
+        self.declare_parameter(
+            "models", "", param_descriptor("the run's models .npz from the bringup ('': build)")
+        )
+        self.models_file: str = self.get_parameter("models").value
         clock = self.get_parameter("clock").value
         if clock not in CLOCK_MODES:
             raise NodeSetupError(
@@ -186,6 +190,7 @@ class GraNode(Node):
             if fields != expected:
                 raise RuntimeError(f"{topic.name}: field layout changed mid-run")
             for step, rows in self.sync.offer(topic.key, row):
+                self.sim_time = step * self.scenario.dt
                 start = time.perf_counter()
                 self.on_step(step, rows)
                 self.stats.add(time.perf_counter() - start, budget=self.scenario.dt)
@@ -237,6 +242,11 @@ class GraNode(Node):
         self.announcer.tick(started, [] if started else self.unmatched())
 
     # -- health -------------------------------------------------------------------------------
+    def status(self) -> dict[str, str]:
+        """Node-specific health values for ``/diagnostics`` (override; asked only when a report
+        is due, not at every step)."""
+        return {}
+
     def publish_diagnostics(self, final: bool = False) -> None:
         """Publish this node's health: compute time p50/p99, overruns, lost/repeated steps."""
         lost, repeated = self.sync.lost, self.sync.repeated
@@ -249,6 +259,7 @@ class GraNode(Node):
             "repeated_steps": str(repeated), "skipped_steps": str(self.sync.skipped),
             "wall_s": f"{time.perf_counter() - self._wall_start:.3f}",
             **self.extra_status,
+            **self.status(),
         }
         status = DiagnosticStatus(
             level=level, name=f"gra/{self.role}", hardware_id="gra-sil",
@@ -256,7 +267,7 @@ class GraNode(Node):
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = sim_stamp(self.sim_time)
         self.diag_pub.publish(msg)
 
     def finish(self) -> None:
@@ -267,6 +278,12 @@ class GraNode(Node):
         for pub in (*self.pubs.values(), self.diag_pub):
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
         self.finished = True
+
+
+def sim_stamp(t: float) -> Time:
+    """A ``builtin_interfaces/Time`` for simulated time ``t`` s (t >= 0)."""
+    sec = int(t)
+    return Time(sec=sec, nanosec=min(999_999_999, int(round((t - sec) * 1e9))))
 
 
 def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> int:

@@ -8,7 +8,7 @@ from gra_common.contract import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERE
 from gra_common.rosnode import GraNode, NodeSetupError, param_descriptor, run_node
 from gra_common.scenario import CONTROLLERS
 from gra_controller.runtime import ControllerRuntime
-from gra_plant.runtime import plant_models
+from gra_plant.runtime import run_models
 
 
 class ControllerNode(GraNode):
@@ -22,7 +22,8 @@ class ControllerNode(GraNode):
             raise NodeSetupError(
                 f"parameter mode: must be one of {list(CONTROLLERS)}, got {mode!r}"
             )
-        self.runtime = ControllerRuntime(self.scenario, plant_models(self.scenario)[0], mode)
+        nominal = run_models(self.scenario, self.models_file)[0]
+        self.runtime = ControllerRuntime(self.scenario, nominal, mode)
 
     def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
         command, reference = self.runtime.on_estimates(
@@ -30,7 +31,9 @@ class ControllerNode(GraNode):
         )
         self.publish(COMMAND, command, COMMAND.columns())
         self.publish(REFERENCE, reference, REFERENCE.columns())
-        self.extra_status.update(self.runtime.status())
+
+    def status(self) -> dict[str, str]:
+        return self.runtime.status()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,7 +24,7 @@ from gra_common.contract import (
     STATUS_SERVICE,
 )
 from gra_common.ros_msgs import EVENTS_QOS
-from gra_common.rosnode import GraNode, run_node
+from gra_common.rosnode import GraNode, run_node, sim_stamp
 from gra_common.scenario import FaultEvent
 from gra_faults.runtime import FaultRuntime
 
@@ -71,7 +71,7 @@ class FaultNode(GraNode):
             frequency=req.frequency, start_time=req.start_time, success=resp.success,
             message=resp.message, effective_time=resp.effective_time,
         )
-        msg.stamp = self.get_clock().now().to_msg()
+        msg.stamp = sim_stamp(self.runtime.now)
         self.events_pub.publish(msg)
         return resp
 

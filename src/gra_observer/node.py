@@ -11,13 +11,14 @@ import numpy as np
 from gra_common.contract import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
 from gra_common.rosnode import GraNode, run_node
 from gra_observer.runtime import ObserverRuntime
-from gra_plant.runtime import plant_models
+from gra_plant.runtime import run_models
 
 
 class ObserverNode(GraNode):
     def __init__(self) -> None:
         super().__init__("observer", {SENSORS.key: 0, COMMAND.key: -1, REFERENCE.key: -1})
-        self.runtime = ObserverRuntime(self.scenario, plant_models(self.scenario)[0])
+        nominal = run_models(self.scenario, self.models_file)[0]
+        self.runtime = ObserverRuntime(self.scenario, nominal)
         self.state_fields = OBSERVER_STATE.columns(self.runtime.state_names)
 
     def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
@@ -26,7 +27,9 @@ class ObserverNode(GraNode):
         )
         self.publish(OBSERVER_STATE, state, self.state_fields)
         self.publish(OBSERVER_FAULTS, faults, OBSERVER_FAULTS.columns())
-        self.extra_status.update(self.runtime.status())
+
+    def status(self) -> dict[str, str]:
+        return self.runtime.status()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,22 +11,22 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from gra_common.contract import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
 from gra_common.ros_msgs import CLOCK_QOS, LATCHED_QOS
-from gra_common.rosnode import GraNode, run_node
-from gra_plant.runtime import PlantRuntime
+from gra_common.rosnode import GraNode, run_node, sim_stamp
+from gra_plant.runtime import PlantRuntime, run_models
 
 
 class PlantNode(GraNode):
     def __init__(self) -> None:
         super().__init__("plant", {DEFLECTION.key: 0})
         self.declare_parameter("wait_for_bringup", False)
-        self.runtime = PlantRuntime(self.scenario)
+        plant = run_models(self.scenario, self.models_file)[1]
+        self.runtime = PlantRuntime(self.scenario, plant)
         self.state_fields = STATE.columns(self.runtime.model.state_names)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
         self.required = {n for n in NODES if n != "plant"}
@@ -76,10 +76,7 @@ class PlantNode(GraNode):
             delay = self._wall0 + t / self.speed - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-        sec = int(t)
-        self.clock_pub.publish(
-            ClockMsg(clock=Time(sec=sec, nanosec=int(round((t - sec) * 1e9))))
-        )
+        self.clock_pub.publish(ClockMsg(clock=sim_stamp(t)))
         rows = rt.outputs()
         self.publish(SENSORS, rows[SENSORS], SENSORS.columns())
         self.publish(LOADS, rows[LOADS], LOADS.columns())

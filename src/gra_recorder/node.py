@@ -46,7 +46,7 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("gra_recorder", start_parameter_services=False, enable_rosout=False)
         for name, default in (("bag", ""), ("scenario", "normal"), ("clock", "lockstep"),
-                              ("mode", "ftc")):
+                              ("mode", "ftc"), ("models", "")):
             self.declare_parameter(name, default)
         for name in ("rate", "duration", "speed"):
             self.declare_parameter(name, 0.0)
@@ -76,10 +76,10 @@ class RecorderNode(Node):
                         EVENTS_QOS, False)
 
     def _write_run_info(self, scenario) -> None:
-        from gra_plant.runtime import plant_models
+        from gra_plant.runtime import run_models
         from gra_sil import __version__
 
-        nominal, plant = plant_models(scenario)
+        nominal, plant = run_models(scenario, self.get_parameter("models").value)
         self.writer.add_metadata("gra_sil.scenario", _flatten(scenario.to_dict()))
         self.writer.add_metadata("gra_sil.run", {
             "controller": self.get_parameter("mode").value,
@@ -111,10 +111,12 @@ class RecorderNode(Node):
 
     def tick(self) -> None:
         # Only data rows mean the run has started: fault events arrive before step 0.
+        if self.rows > 0:
+            return
         # DDS matching, not the ROS graph cache (which can miss entries under load).
         waiting = [f"{t} (no publisher)" for t, sub in self.data_subs.items()
                    if sub.get_publisher_count() < 1]
-        self.announcer.tick(self.rows > 0, waiting)
+        self.announcer.tick(False, waiting)
 
     def close(self) -> None:
         self.writer.close()

@@ -3,7 +3,9 @@
 Every node is its own process on one ``ROS_DOMAIN_ID`` (the user's if set, otherwise a leased
 free one) with discovery limited to localhost.  Order of events:
 
-1. start the recorder and the four nodes; the plant waits at its start barrier;
+1. build the scenario's models once into ``<bag>.logs/models.npz`` (every node that needs them
+   loads that file), then start the recorder and the four nodes; the plant waits at its start
+   barrier;
 2. when the fault service is up, inject the scenario's faults through it (the same service a
    person would use), so the bag records them as events;
 3. announce ``bringup`` on the ready topic; the plant starts step 0 once every node and the
@@ -27,9 +29,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gra_common.contract import DIAGNOSTICS_TOPIC, INJECT_SERVICE, NODES
-from gra_common.ros_env import DomainLease, isolated_env, pick_domain_id, validate_domain_id
+from gra_common.ros_env import (
+    FASTDDS_PROFILES_VAR,
+    DomainLease,
+    isolated_env,
+    pick_domain_id,
+    validate_domain_id,
+)
 from gra_common.rosnode import CLOCK_MODES, ReadyAnnouncer
 from gra_common.scenario import CONTROLLERS, Scenario, load_scenario, resolve_scenario_path
+from gra_plant.runtime import save_models
 
 #: Process start order: consumers first, the time master last.
 START_ORDER: tuple[str, ...] = ("recorder", "faults", "observer", "controller", "plant")
@@ -123,10 +132,11 @@ def _die_with_parent() -> None:
 
 
 def _node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Scenario,
-                  bag: Path) -> list[str]:
+                  bag: Path, models: Path) -> list[str]:
     params = {
         "scenario": str(scenario_path), "rate": float(scenario.rate),
         "duration": float(scenario.duration), "clock": opts.clock, "speed": float(opts.speed),
+        "models": str(models),
     }
     if name == "controller":
         params["mode"] = opts.controller
@@ -171,6 +181,8 @@ def run_graph(opts: RunOptions) -> RunReport:
         bag.unlink()
     log_dir = bag.with_suffix(".logs")
     log_dir.mkdir(parents=True, exist_ok=True)
+    # Built once here rather than in each of the four processes that need them.
+    models = save_models(log_dir / "models.npz", scenario)
 
     lease: DomainLease | None = None
     if opts.domain_id is not None:
@@ -191,7 +203,8 @@ def run_graph(opts: RunOptions) -> RunReport:
 
     import rclpy  # after the environment is decided: rclpy reads it at init
 
-    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION",
+                FASTDDS_PROFILES_VAR):
         os.environ[key] = env[key]
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     procs: dict[str, _Proc] = {}
@@ -200,7 +213,7 @@ def run_graph(opts: RunOptions) -> RunReport:
     try:
         for name in START_ORDER:
             procs[name] = _Proc(
-                name, _node_command(name, scenario_path, opts, scenario, bag), env,
+                name, _node_command(name, scenario_path, opts, scenario, bag, models), env,
                 log_dir / f"{name}.log",
             )
         # Where to find this run's processes (e.g. to inject faults or stop one by hand).
