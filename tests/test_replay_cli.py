@@ -112,3 +112,19 @@ def test_parsers_register_on_a_host_cli():
                               "--start", "1.5", "--domain", "150", "--wait-for", "2"])
     assert (args.rate, args.topics, args.start, args.domain, args.wait_for) == (
         0.0, ["/clock"], 1.5, 150, 2)
+
+
+def test_figures_drawn_ahead_are_used_by_the_replay_not_drawn_again(tmp_path):
+    from gra_analysis.replay import draw_figures, replay
+
+    runs = [write_npz(tmp_path / f"lip-{c}.npz", c)[0] for c in ("ftc", "sof")]
+    drawn = draw_figures(runs, tmp_path / "out")
+    assert set(drawn) == {"lip"}
+    pngs = sorted((tmp_path / "out" / "lip").glob("*.png"))
+    assert pngs and sorted(drawn["lip"].values()) == pngs
+    stamps = {p: p.stat().st_mtime_ns for p in pngs}
+    summary = replay(runs, tmp_path / "out", drawn=drawn, echo=lambda _line: None)
+    assert summary.comparisons["lip"].figures == drawn["lip"]
+    assert {p: p.stat().st_mtime_ns for p in pngs} == stamps
+    report = (tmp_path / "out" / "lip" / "report.md").read_text()
+    assert all(p.name in report for p in pngs)

@@ -55,6 +55,9 @@ def test_the_fastdds_profile_sets_a_short_default_writer_heartbeat():
     period = int(hb.find("p:sec", ns).text) + int(hb.find("p:nanosec", ns).text) * 1e-9
     # Fast DDS's own default is 3 s, which every run used to wait out at its end.
     assert 0.0 < period <= 0.1
+    lease = root.find("p:participant/p:rtps/p:builtin/p:discovery_config/p:leaseAnnouncement", ns)
+    announce = int(lease.find("p:sec", ns).text) + int(lease.find("p:nanosec", ns).text) * 1e-9
+    assert 0.0 < announce <= 0.5
 
 
 def test_fastdds_loads_the_profile_without_a_parser_error():

@@ -48,4 +48,8 @@ def test_reproduce_runs_the_graph_and_writes_the_report(tmp_path):
     assert (tmp_path / "bags" / "normal-ol.mcap").stat().st_size > 0
     report = (tmp_path / "reports" / "normal" / "report.md").read_text()
     assert "OL" in report and "kN" in report
+    # The figures were drawn in the background while the run went on, and the report has them.
+    pngs = sorted((tmp_path / "reports" / "normal").glob("normal_*.png"))
+    assert {p.stem.removeprefix("normal_") for p in pngs} >= {"wing_loads", "surfaces"}
+    assert all(p.name in report for p in pngs)
     assert "report:" in done.stdout

@@ -15,7 +15,7 @@ these happened.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,6 +109,7 @@ def replay(
     *,
     options: MetricOptions | None = None,
     figures: bool = True,
+    drawn: Mapping[str, Mapping[str, Path]] | None = None,
     echo: Callable[[str], None] = print,
 ) -> ReplaySummary:
     """Analyse recorded runs and write the reports (see the module docstring).
@@ -123,6 +124,9 @@ def replay(
         Metric thresholds.
     figures : bool
         Draw the PNG figures (the slowest part).
+    drawn : mapping, optional
+        Figures already drawn (:func:`draw_figures`), by scenario name; those scenarios'
+        figures are not drawn again.
     echo : callable
         Receives each line of progress and the tables (default ``print``).
 
@@ -164,7 +168,9 @@ def replay(
                 summary.failures.append((run.path, f"scenario {name}: {exc}"))
             continue
         scenario_dir = out / _safe(name)
-        if figures:
+        if drawn is not None and name in drawn:
+            comp.figures = dict(drawn[name])
+        elif figures:
             try:
                 comp.figures = scenario_figures(group, scenario_dir)
             except (FigureError, RunError) as exc:
@@ -178,6 +184,24 @@ def replay(
         summary.index = write_index(summary.comparisons, summary.reports, out, notes)
         echo(f"wrote {summary.index}")
     return summary
+
+
+def draw_figures(paths: Sequence[str | Path], out_dir: str | Path = "reports"
+                 ) -> dict[str, dict[str, Path]]:
+    """Draw the figures of some runs as :func:`replay` would, without the reports.
+
+    ``gra-sil reproduce`` calls this in a background process as soon as every run of a case is
+    recorded, so that drawing overlaps the remaining graph runs; it then passes the result to
+    :func:`replay` as ``drawn``.
+
+    Raises
+    ------
+    RunError, FigureError
+        If a file cannot be read or its figures cannot be drawn.
+    """
+    runs = [load_run(Path(p)) for p in paths]
+    return {name: scenario_figures(group, Path(out_dir) / _safe(name))
+            for name, group in group_by_scenario(runs).items()}
 
 
 def _safe(name: str) -> str:

@@ -165,14 +165,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+#: The drain ends after this long without a message.  In lockstep every node has had all its
+#: samples acknowledged by the recorder's readers before it exits, so what is left is already in
+#: this process; the pause only has to outlast the executor's hand-over.
+DRAIN_QUIET_S = 0.1
+
+
 def _drain(node: RecorderNode, executor: EventsExecutor) -> None:
     """Take what is still queued after the stop signal (the context may be shut down already)."""
     if not node.context.ok():
         return
     quiet_since = time.monotonic()
-    while time.monotonic() - quiet_since < 0.3:
+    while time.monotonic() - quiet_since < DRAIN_QUIET_S:
         before = node.count
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.02)
         if node.count != before:
             quiet_since = time.monotonic()
 

@@ -106,25 +106,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    import time
     from pathlib import Path
 
-    from gra_analysis.replay import replay
-    from gra_sil.reproduce import ReproduceError, run_all
+    from gra_sil.reproduce import ReproduceError, reproduce
 
     cases = tuple(args.cases.split(","))
     controllers = tuple(args.controllers.split(","))
-    start = time.monotonic()
     print(f"gra-sil reproduce: {len(cases) * len(controllers)} graph runs "
           f"({', '.join(cases)} x {', '.join(controllers)}), {args.jobs} at a time", flush=True)
     try:
-        bags = run_all(cases, controllers, jobs=args.jobs, bag_dir=Path(args.bags))
+        summary = reproduce(cases, controllers, jobs=args.jobs, bag_dir=Path(args.bags),
+                            out_dir=Path(args.out))
     except ReproduceError as exc:
         raise CliError(str(exc)) from None
-    runs_done = time.monotonic()
-    summary = replay(bags, args.out)
-    print(f"graph runs {runs_done - start:.0f} s, analysis {time.monotonic() - runs_done:.0f} s,"
-          f" total {time.monotonic() - start:.0f} s")
     print(f"report: {summary.index or args.out}")
     return summary.exit_code
 

@@ -2,15 +2,19 @@
 
 Every (case, controller) pair is one lockstep graph run (``gra-sil run``) recorded to
 ``bags/<case>-<controller>.mcap``; ``jobs`` runs go at once, each on its own leased ROS domain
-so they never see each other.  Then the replay analysis writes the metric tables, figures and
-the report.
+so they never see each other.  As soon as every run of a case is recorded, its figures are
+drawn in a background process at low priority, so the slowest part of the analysis overlaps
+the remaining runs; then the replay analysis writes the metric tables and the reports.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 from gra_common.ros_env import pick_domain_id
@@ -25,8 +29,12 @@ class ReproduceError(RuntimeError):
 
 def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
             jobs: int = 2, bag_dir: Path = Path("bags"), progress: bool = True,
-            timeout: float = 900.0) -> list[Path]:
-    """Run every pair through the graph; returns the bag paths in (case, controller) order."""
+            timeout: float = 900.0,
+            case_done: Callable[[str, list[Path]], None] | None = None) -> list[Path]:
+    """Run every pair through the graph; returns the bag paths in (case, controller) order.
+
+    ``case_done(case, bags)`` is called as soon as every controller's run of a case is done.
+    """
     for case in cases:
         resolve_scenario_path(case)
     bad = [c for c in controllers if c not in CONTROLLERS]
@@ -40,6 +48,7 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
     pending = list(zip(queue, bags, strict=True))
     running: list[tuple[str, subprocess.Popen, object, float]] = []
     done = 0
+    waiting = {case: set(controllers) for case in cases}
     start = time.monotonic()
     tty = progress and sys.stderr.isatty()
     try:
@@ -66,6 +75,10 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
                     raise ReproduceError(f"{name} failed (status {proc.returncode}):\n"
                                          f"{err[-3000:]}")
                 done += 1
+                case, ctrl = name.split("/")
+                waiting[case].discard(ctrl)
+                if case_done is not None and not waiting[case]:
+                    case_done(case, [bag_dir / f"{case}-{c}.mcap" for c in controllers])
                 if progress:
                     line = (f"  [{done:2d}/{len(queue)}] {name:16s} done   elapsed "
                             f"{time.monotonic() - start:6.1f} s")
@@ -80,3 +93,44 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
     if tty:
         print(file=sys.stderr)
     return bags
+
+
+def _lower_priority() -> None:
+    os.nice(10)
+
+
+def reproduce(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
+              jobs: int = 2, bag_dir: Path = Path("bags"), out_dir: Path = Path("reports"),
+              echo: Callable[[str], None] = print):
+    """All graph runs, figures drawn per case while later runs go on, then the reports.
+
+    Returns the :class:`~gra_analysis.replay.ReplaySummary`.
+
+    Raises
+    ------
+    ReproduceError
+        If a graph run fails or a case's figures cannot be drawn.
+    """
+    from gra_analysis.replay import draw_figures, replay
+
+    start = time.monotonic()
+    pending: list[Future] = []
+    # One worker at nice 10: the graph runs keep the cores, drawing takes what they leave.
+    with ProcessPoolExecutor(max_workers=1, initializer=_lower_priority) as pool:
+        bags = run_all(cases, controllers, jobs=jobs, bag_dir=bag_dir,
+                       case_done=lambda _case, paths: pending.append(
+                           pool.submit(draw_figures, paths, out_dir)))
+        runs_done = time.monotonic()
+        drawn: dict = {}
+        for fut in pending:
+            try:
+                drawn.update(fut.result())
+            except Exception as exc:  # noqa: BLE001 - named in the error, nothing is hidden
+                raise ReproduceError(f"drawing figures failed: {type(exc).__name__}: {exc}"
+                                     ) from exc
+    figures_done = time.monotonic()
+    summary = replay(bags, out_dir, drawn=drawn, echo=echo)
+    echo(f"graph runs {runs_done - start:.0f} s, figures finished {figures_done - runs_done:.0f}"
+         f" s later, reports {time.monotonic() - figures_done:.0f} s, total "
+         f"{time.monotonic() - start:.0f} s")
+    return summary
