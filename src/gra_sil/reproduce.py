@@ -96,7 +96,18 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
 
 
 def _lower_priority() -> None:
-    os.nice(10)
+    """Make the drawing worker yield to the graph runs.
+
+    Linux schedules by session ("autogroup") before it looks at nice values, and every node of a
+    run has a session of its own, so nice alone would leave the worker an equal share against
+    each node.  The worker therefore takes a session of its own and lowers that group's priority.
+    """
+    os.setsid()
+    os.nice(19)
+    try:
+        Path("/proc/self/autogroup").write_text("19")
+    except OSError:  # no autogroup scheduling here (or not Linux): nice is what counts
+        pass
 
 
 def reproduce(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
@@ -115,7 +126,7 @@ def reproduce(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CON
 
     start = time.monotonic()
     pending: list[Future] = []
-    # One worker at nice 10: the graph runs keep the cores, drawing takes what they leave.
+    # One low-priority worker: the graph runs keep the cores, drawing takes what they leave.
     with ProcessPoolExecutor(max_workers=1, initializer=_lower_priority) as pool:
         bags = run_all(cases, controllers, jobs=jobs, bag_dir=bag_dir,
                        case_done=lambda _case, paths: pending.append(
