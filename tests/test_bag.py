@@ -20,7 +20,6 @@ from gra_common.bag import (
     BagError,
     BagWriter,
     message_definition,
-    multiarray_row_time,
     read_bag,
     type_hash,
 )
@@ -378,19 +377,3 @@ def test_message_definitions_are_expanded_like_rosbag2():
     assert type_hash(FLOAT64_MULTIARRAY).startswith("RIHS01_")
     with pytest.raises(BagError, match="no_such_pkg"):
         message_definition("no_such_pkg/msg/Thing")
-
-
-@pytest.mark.parametrize("extra", [(), ("a",), ("ab", "c"), tuple(f"x{i}" for i in range(25))])
-def test_row_time_is_read_from_the_wire(extra, rng):
-    fields = HEADER + extra
-    row = rng.normal(size=len(fields))
-    assert multiarray_row_time(serialize_message(Packer(fields).pack(row))) == row[1]
-
-
-def test_row_time_refuses_short_or_malformed_payloads():
-    from std_msgs.msg import Float64MultiArray
-
-    with pytest.raises(BagError, match="1 values"):
-        multiarray_row_time(serialize_message(Float64MultiArray(data=[1.0])))
-    with pytest.raises(BagError, match="malformed"):
-        multiarray_row_time(b"\x00\x01\x00\x00\x05")

@@ -209,7 +209,8 @@ def test_observer_rerun_on_a_recorded_bag_reproduces_its_estimates(tmp_path, dom
             text=True,
         )
         assert listener.spin_until(lambda: "observer" in listener.ready, 120.0), "not ready"
-        player = _play(bag_path, domain, "--rate", 0, "--topics", *inputs, "/clock")
+        # No /clock: the nodes take the simulated time from the rows, not from use_sim_time.
+        player = _play(bag_path, domain, "--rate", 0, "--topics", *inputs)
         done = listener.spin_until(
             lambda: all(len(listener.rows[t]) >= steps for t in outputs), 120.0)
         _, err = player.communicate(timeout=60)

@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gra_common.cdr import CdrError, parse_header
+
 PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
@@ -637,97 +639,6 @@ class BagData:
         return yaml.safe_load(text) if text else None
 
 
-def _align(pos: int, size: int) -> int:
-    """Next CDR-aligned offset: multiples of ``size`` from the end of the 4-byte header."""
-    return 4 + -(-(pos - 4) // size) * size
-
-
-def multiarray_row_time(data_cdr: bytes | memoryview) -> float:
-    """Simulated time ``t`` (the second value) of one contract Float64MultiArray in CDR.
-
-    For the recorder's hot path: skips the layout without building a message object.
-
-    Raises
-    ------
-    BagError
-        If the payload is malformed or holds fewer than two values.
-    """
-    try:
-        order = "<" if data_cdr[1] & 1 else ">"
-        u32 = struct.Struct(order + "I").unpack_from
-        (ndim,) = u32(data_cdr, 4)
-        pos = 8
-        for _ in range(ndim):
-            (length,) = u32(data_cdr, pos)
-            pos = _align(pos + 4 + length, 4) + 8  # label, then size and stride
-        (n,) = u32(data_cdr, pos + 4)  # after data_offset
-        if n < 2:
-            raise BagError(f"Float64MultiArray with {n} values has no time column")
-        (t,) = struct.unpack_from(order + "d", data_cdr, _align(pos + 8, 8) + 8)
-    except (struct.error, IndexError):
-        raise BagError("malformed Float64MultiArray CDR payload") from None
-    return t
-
-
-@dataclass
-class _Layout:
-    """One parsed Float64MultiArray header shape.
-
-    ``mask`` marks (0xFF bytes) the header bytes that carry information, leaving out alignment
-    padding, and ``ref`` holds their expected values; both as little-endian uint32 words.
-    """
-
-    fields: tuple[str, ...]
-    dtype: str
-    data_pos: int  # byte offset of data[0] from the start of the message payload
-    n: int
-    mask: np.ndarray
-    ref: np.ndarray
-
-
-def _parse_f64_header(payload: memoryview | bytes) -> _Layout:
-    """Scalar CDR parse of the header of one Float64MultiArray payload."""
-    if len(payload) < 8:
-        raise BagError("Float64MultiArray payload shorter than its headers")
-    order = "<" if payload[1] & 1 else ">"
-    pos = 4  # first byte after the encapsulation header
-    meaningful = bytearray(len(payload))
-    meaningful[0:4] = b"\xff" * 4
-
-    def take_u32() -> int:
-        nonlocal pos
-        pos = _align(pos, 4)
-        if pos + 4 > len(payload):
-            raise BagError("Float64MultiArray payload ends inside its header")
-        meaningful[pos : pos + 4] = b"\xff" * 4
-        (value,) = struct.unpack_from(order + "I", payload, pos)
-        pos += 4
-        return value
-
-    labels: list[str] = []
-    for _ in range(take_u32()):
-        length = take_u32()
-        if pos + length > len(payload):
-            raise BagError("Float64MultiArray label runs past the payload")
-        labels.append(bytes(payload[pos : pos + max(length - 1, 0)]).decode("utf-8", "replace"))
-        meaningful[pos : pos + length] = b"\xff" * length
-        pos += length
-        take_u32()  # size
-        take_u32()  # stride
-    take_u32()  # data_offset
-    n = take_u32()
-    pos = _align(pos, 8)
-    if pos + 8 * n > len(payload):
-        raise BagError(f"Float64MultiArray declares {n} values but its payload is shorter")
-    names = tuple(labels[0].split(",")) if labels and labels[0] else ()
-    if len(names) != n or len(set(names)) != n:
-        names = tuple(f"v{i}" for i in range(n))
-    # Compared as uint32 words: every header field starts on a 4-byte boundary.
-    mask = np.frombuffer(bytes(meaningful[:pos]), dtype="<u4")
-    ref = np.frombuffer(bytes(payload[:pos]), dtype="<u4") & mask
-    return _Layout(names, order + "f8", pos, n, mask, ref)
-
-
 def _rows(buf: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
     """Copy ``buf[s : s + width]`` for every ``s`` in ``starts`` into an (n, width) array.
 
@@ -1009,8 +920,8 @@ class _BagScanner:
             first = int(pending[0])
             s0 = int(start[first])
             try:
-                layout = _parse_f64_header(memoryview(buf[s0 : s0 + int(dlen[first])]))
-            except BagError as exc:
+                layout = parse_header(memoryview(buf[s0 : s0 + int(dlen[first])]))
+            except CdrError as exc:
                 raise BagError(f"topic {topic}: {exc}") from None
             if parts.layout_fields is None:
                 parts.layout_fields = layout.fields

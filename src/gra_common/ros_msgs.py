@@ -120,7 +120,14 @@ def qos_for_topic(topic: str) -> QoSProfile:
         raise PackError(f"no QoS profile is defined for topic {topic!r}") from None
 
 
-def _check_fields(fields: Sequence[str]) -> tuple[str, ...]:
+def check_fields(fields: Sequence[str]) -> tuple[str, ...]:
+    """The field names as a tuple, checked: ``k, t`` first, no commas, no duplicates.
+
+    Raises
+    ------
+    PackError
+        Naming the first bad name.
+    """
     names = tuple(fields)
     if names[: len(HEADER)] != HEADER:
         raise PackError(f"fields must start with {HEADER}, got {names[:2]}")
@@ -141,7 +148,7 @@ class Packer:
     """
 
     def __init__(self, fields: Sequence[str]) -> None:
-        self.fields = _check_fields(fields)
+        self.fields = check_fields(fields)
         n = len(self.fields)
         dim = MultiArrayDimension(label=",".join(self.fields), size=n, stride=n)
         self._layout = MultiArrayLayout(dim=[dim], data_offset=0)

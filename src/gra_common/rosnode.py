@@ -32,6 +32,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
+from gra_common.cdr import CdrError, RowCodec, parse_header
 from gra_common.contract import (
     CONSUMERS,
     DIAGNOSTICS_TOPIC,
@@ -41,7 +42,7 @@ from gra_common.contract import (
     published_by,
 )
 from gra_common.lockstep import ComputeStats, StepSync
-from gra_common.ros_msgs import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, pack, unpack
+from gra_common.ros_msgs import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, check_fields
 from gra_common.scenario import Scenario, load_scenario
 
 CLOCK_MODES = ("lockstep", "realtime")
@@ -129,10 +130,12 @@ class GraNode(Node):
             topic: self.create_publisher(Float64MultiArray, topic.name, DATA_QOS)
             for topic in published_by(role)
         }
-        self._fields: dict[Topic, tuple[str, ...]] = {}
+        # Rows travel as CDR bytes (gra_common.cdr): no rclpy message objects on the hot path.
+        self._codecs: dict[tuple[str, ...], RowCodec] = {}
+        self._in_codecs: dict[Topic, RowCodec] = {}
         self.subs = {
             topic: self.create_subscription(
-                Float64MultiArray, topic.name, self._make_callback(topic), DATA_QOS
+                Float64MultiArray, topic.name, self._make_callback(topic), DATA_QOS, raw=True
             )
             for topic in consumed_by(role)
         }
@@ -183,12 +186,16 @@ class GraNode(Node):
         )
 
     # -- data ---------------------------------------------------------------------------------
-    def _make_callback(self, topic: Topic) -> Callable[[Float64MultiArray], None]:
-        def callback(msg: Float64MultiArray) -> None:
-            fields, row = unpack(msg)
-            expected = self._fields.setdefault(topic, fields)
-            if fields != expected:
-                raise RuntimeError(f"{topic.name}: field layout changed mid-run")
+    def _make_callback(self, topic: Topic) -> Callable[[bytes], None]:
+        def callback(raw: bytes) -> None:
+            codec = self._in_codecs.get(topic)
+            if codec is None:
+                # The first row fixes the layout (the state topics' come from the model).
+                codec = self._in_codecs[topic] = RowCodec(parse_header(raw).fields)
+            try:
+                row = codec.decode(raw)
+            except CdrError as exc:
+                raise RuntimeError(f"{topic.name}: {exc} (the layout changed mid-run)") from None
             for step, rows in self.sync.offer(topic.key, row):
                 self.sim_time = step * self.scenario.dt
                 start = time.perf_counter()
@@ -208,7 +215,10 @@ class GraNode(Node):
 
     def publish(self, topic: Topic, row: np.ndarray, fields: tuple[str, ...]) -> None:
         """Publish one contract row with its self-describing field labels."""
-        self.pubs[topic].publish(pack(fields, row))
+        codec = self._codecs.get(fields)
+        if codec is None:
+            codec = self._codecs[fields] = RowCodec(check_fields(fields))
+        self.pubs[topic].publish(codec.encode(row))
 
     # -- start barrier ------------------------------------------------------------------------
     def expected_subscribers(self, topic: Topic) -> int:
@@ -271,12 +281,19 @@ class GraNode(Node):
         self.diag_pub.publish(msg)
 
     def finish(self) -> None:
-        """Last step done: final health report, then wait until subscribers have everything."""
+        """Last step done: wait until every subscriber has all the data, then send the final
+        health report (saying whether they did), and wait until it is delivered too.
+
+        A final report therefore means this node's data are with the recorder: the bringup relies
+        on that when a node is slow to exit after it.
+        """
         if self.finished:
             return
+        timeout = rclpy.duration.Duration(seconds=5.0)
+        acked = all([pub.wait_for_all_acked(timeout) for pub in self.pubs.values()])
+        self.extra_status["data_acked"] = str(acked).lower()
         self.publish_diagnostics(final=True)
-        for pub in (*self.pubs.values(), self.diag_pub):
-            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+        self.diag_pub.wait_for_all_acked(timeout)
         self.finished = True
 
 

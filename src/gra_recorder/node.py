@@ -28,7 +28,8 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from gra_common.bag import BagWriter, multiarray_row_time
+from gra_common.bag import BagWriter
+from gra_common.cdr import row_time
 from gra_common.contract import (
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
@@ -98,7 +99,7 @@ class RecorderNode(Node):
     def _subscribe(self, msg_type, type_name: str, topic: str, qos, is_row: bool):
         def callback(raw: bytes) -> None:
             if is_row:
-                self.sim_ns = int(round(multiarray_row_time(raw) * 1e9))
+                self.sim_ns = int(round(row_time(raw) * 1e9))
                 self.rows += 1
             elif topic == CLOCK_TOPIC:
                 sec, nsec = struct.unpack_from("<iI", raw, 4)

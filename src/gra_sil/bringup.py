@@ -48,6 +48,9 @@ MODULES: dict[str, str] = {
     "plant": "gra_plant.node",
 }
 BAG_DIR = Path(__file__).resolve().parents[2] / "bags"
+#: A node that has sent its final report (its data are acknowledged by then) and is still
+#: running this many seconds later is stopped, and the run says so (see _supervise).
+EXIT_GRACE_S = 10.0
 
 
 class GraphError(RuntimeError):
@@ -82,6 +85,7 @@ class RunReport:
     diagnostics: dict[str, dict[str, str]]
     fault_responses: list[tuple[str, bool, str]]
     log_dir: Path
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def steps_per_second(self) -> float:
@@ -257,11 +261,15 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
     client = node.create_client(InjectFault, INJECT_SERVICE)
     deadline = time.monotonic() + opts.timeout
 
+    warnings: list[str] = []
+    final_at: dict[str, float] = {}
+    stopped: set[str] = set()
+
     def check_procs() -> None:
         # A node may end only by finishing (status 0); the recorder only when told to.
         for name, proc in procs.items():
             code = proc.poll()
-            if code is None or (code == 0 and name != "recorder"):
+            if code is None or (code == 0 and name != "recorder") or name in stopped:
                 continue
             raise GraphError(
                 f"node '{name}' exited with status {code} "
@@ -305,9 +313,10 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
         announcer.tick("plant" in diagnostics, [])
         executor.spin_once(timeout_sec=0.05)
         check_procs()
-        if all(procs[n].poll() == 0 for n in workers):
-            break
         now = time.monotonic()
+        _stop_hung_nodes(procs, workers, diagnostics, final_at, stopped, warnings, now)
+        if all(procs[n].poll() == 0 or n in stopped for n in workers):
+            break
         if now > deadline:
             raise GraphError(f"timed out after {opts.timeout:g} s (steps so far: "
                              f"{diagnostics.get('plant', {}).get('step', '0')})")
@@ -338,8 +347,35 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
         print(f"{end}  done: {scenario.n_steps} steps in {wall:.2f} s "
               f"({scenario.n_steps / wall:,.0f} steps/s, real-time factor "
               f"{scenario.duration / wall:.2f})", file=sys.stderr, flush=True)
+    not_acked = [n for n in workers if diagnostics.get(n, {}).get("data_acked") == "false"]
+    if not_acked:
+        warnings.append(f"{', '.join(not_acked)}: not every subscriber acknowledged the last "
+                        "samples within 5 s; the bag may lack the final steps")
+    for text in warnings:
+        print(f"warning: {text}", file=sys.stderr, flush=True)
     node.destroy_node()
-    return RunReport(bag, domain, scenario, wall, diagnostics, responses, log_dir)
+    return RunReport(bag, domain, scenario, wall, diagnostics, responses, log_dir, warnings)
+
+
+def _stop_hung_nodes(procs: dict[str, _Proc], workers: list[str],
+                     diagnostics: dict[str, dict[str, str]], final_at: dict[str, float],
+                     stopped: set[str], warnings: list[str], now: float) -> None:
+    """Stop nodes that sent their final report but did not exit within :data:`EXIT_GRACE_S`.
+
+    Seen once in about a hundred runs: every node had finished and the bag was complete, yet
+    one process never exited and the run hit its timeout.  A final report comes only after the
+    node's data are acknowledged by every subscriber, so nothing is lost by stopping it.
+    """
+    for name in workers:
+        if diagnostics.get(name, {}).get("final") == "true":
+            final_at.setdefault(name, now)
+    for name, since in final_at.items():
+        if name in stopped or procs[name].poll() is not None or now - since < EXIT_GRACE_S:
+            continue
+        stopped.add(name)
+        code = procs[name].stop(signal.SIGTERM, wait=3.0)
+        warnings.append(f"node '{name}' sent its final report but had not exited "
+                        f"{EXIT_GRACE_S:g} s later; stopped it ({_describe_exit(code)})")
 
 
 def _describe_exit(code: int | None) -> str:
