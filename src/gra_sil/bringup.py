@@ -362,8 +362,9 @@ def _stop_hung_nodes(procs: dict[str, _Proc], workers: list[str],
                      stopped: set[str], warnings: list[str], now: float) -> None:
     """Stop nodes that sent their final report but did not exit within :data:`EXIT_GRACE_S`.
 
-    Seen once in about a hundred runs: every node had finished and the bag was complete, yet
-    one process never exited and the run hit its timeout.  A final report comes only after the
+    Seen once (one run of a ``reproduce``; 50 further 10 s runs did not repeat it): every node
+    had finished and the bag was complete, yet a process never exited and the run hit its
+    timeout.  A final report comes only after the
     node's data are acknowledged by every subscriber, so nothing is lost by stopping it.
     """
     for name in workers:
