@@ -9,10 +9,11 @@ vector is therefore::
     u32 data_offset=0 | u32 n | pad to 8 | n x float64
 
 The nodes publish and take these bytes directly (``publish(bytes)`` and ``raw=True``
-subscriptions): for one 120-value row that costs about 1 µs to encode and 4 µs to decode,
-against about 19 µs and 45 µs through rclpy's message objects, and the bytes are identical to
-what rclpy would send. :func:`parse_header` reads any Float64MultiArray header (either byte
-order, any padding contents); the bag reader uses it too.
+subscriptions): for one 120-value row that costs about 0.5 µs to encode and 1.3 µs to decode,
+against about 9 µs and 17 µs through rclpy's message objects (``benchmarks/bench_codec.py``),
+and the bytes are what rclpy would send (up to the padding, which rclpy leaves uninitialised).
+:func:`parse_header` reads any Float64MultiArray header (either byte order, any padding
+contents); the bag reader uses it too.
 
 No rclpy here: the format is plain bytes.
 """

@@ -15,7 +15,9 @@ uses).  This base gives it what every node needs and nothing more:
 
 from __future__ import annotations
 
+import faulthandler
 import math
+import signal
 import sys
 import time
 import traceback
@@ -309,6 +311,9 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
     Returns the process exit status: 0 when finished or stopped by SIGINT/SIGTERM, 2 for a setup
     error (bad parameter or scenario, printed as one line), 1 for a failure during the run.
     """
+    # `kill -USR1 <pid>` writes every thread's Python traceback to the node's log: the bringup
+    # does it before stopping a node that does not exit after its final report.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=argv if argv is not None else sys.argv)
     node: GraNode | None = None
     try:

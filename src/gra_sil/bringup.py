@@ -374,9 +374,16 @@ def _stop_hung_nodes(procs: dict[str, _Proc], workers: list[str],
         if name in stopped or procs[name].poll() is not None or now - since < EXIT_GRACE_S:
             continue
         stopped.add(name)
+        # Every node dumps its threads' Python tracebacks to its log on SIGUSR1 (run_node).
+        try:
+            os.kill(procs[name].popen.pid, signal.SIGUSR1)
+            time.sleep(0.5)
+        except (OSError, AttributeError):
+            pass
         code = procs[name].stop(signal.SIGTERM, wait=3.0)
         warnings.append(f"node '{name}' sent its final report but had not exited "
-                        f"{EXIT_GRACE_S:g} s later; stopped it ({_describe_exit(code)})")
+                        f"{EXIT_GRACE_S:g} s later; stopped it ({_describe_exit(code)}); where "
+                        f"it was stuck is at the end of {procs[name].log_path}")
 
 
 def _describe_exit(code: int | None) -> str:
