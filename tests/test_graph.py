@@ -50,6 +50,8 @@ def assert_clean_lockstep(bag, n_steps: int) -> None:
     for node, values in diag.items():
         assert values["lost_steps"] == "0" and values["repeated_steps"] == "0", (node, values)
         assert int(values["step"]) == n_steps, (node, values["step"])
+        # Every subscriber, the recorder included, acknowledged the node's data before it ended.
+        assert values["data_acked"] == "true", (node, values)
     for topic in TOPICS:
         assert bag.counts[topic.name] == n_steps, topic.name
         k = bag.arrays[topic.name].column("k")
