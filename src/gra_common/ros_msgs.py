@@ -3,7 +3,9 @@
 Every vector of the topic contract (:mod:`gra_common.contract`) travels as a
 ``std_msgs/msg/Float64MultiArray`` with exactly one layout dimension: ``label`` holds the
 comma-separated column names (``k,t,...``), ``size`` and ``stride`` their count, and
-``data_offset`` is 0. A bag or a ``ros2 topic echo`` therefore explains itself.
+``data_offset`` is 0. A bag or a ``ros2 topic echo`` therefore explains itself. :func:`pack` and
+:func:`unpack` build and read such messages as rclpy objects; the nodes' hot path encodes the
+same wire bytes directly (:mod:`gra_common.cdr`).
 
 QoS profiles are defined once, here:
 
@@ -140,11 +142,12 @@ def check_fields(fields: Sequence[str]) -> tuple[str, ...]:
 
 
 class Packer:
-    """Packs vectors of one fixed column layout, reusing the layout object on every call.
+    """Packs vectors of one fixed column layout into rclpy messages, reusing the layout object.
 
-    ``Packer(fields).pack(values)`` is what a node calls at every step; it validates the
-    layout once, at construction, and every message shares its layout object, which must
-    therefore not be modified.
+    For scripts and tools that want message objects (the gra-sil nodes send the same bytes
+    without them, see :class:`gra_common.cdr.RowCodec`). It validates the layout once, at
+    construction, and every message shares its layout object, which must therefore not be
+    modified.
     """
 
     def __init__(self, fields: Sequence[str]) -> None:

@@ -378,7 +378,7 @@ def _stop_hung_nodes(procs: dict[str, _Proc], workers: list[str],
         try:
             os.kill(procs[name].popen.pid, signal.SIGUSR1)
             time.sleep(0.5)
-        except (OSError, AttributeError):
+        except OSError:  # it exited meanwhile
             pass
         code = procs[name].stop(signal.SIGTERM, wait=3.0)
         warnings.append(f"node '{name}' sent its final report but had not exited "

@@ -43,10 +43,10 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
     if jobs < 1:
         raise ScenarioError(f"--jobs: must be >= 1, got {jobs}")
     bag_dir.mkdir(parents=True, exist_ok=True)
-    queue = [(case, ctrl) for case in cases for ctrl in controllers]
-    bags = [bag_dir / f"{case}-{ctrl}.mcap" for case, ctrl in queue]
-    pending = list(zip(queue, bags, strict=True))
-    running: list[tuple[str, subprocess.Popen, object, float]] = []
+    bag_of = {(case, ctrl): bag_dir / f"{case}-{ctrl}.mcap"
+              for case in cases for ctrl in controllers}
+    pending = list(bag_of)
+    running: list[tuple[str, str, subprocess.Popen, object, float]] = []
     done = 0
     waiting = {case: set(controllers) for case in cases}
     start = time.monotonic()
@@ -54,16 +54,17 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
     try:
         while pending or running:
             while pending and len(running) < jobs:
-                (case, ctrl), bag = pending.pop(0)
+                case, ctrl = pending.pop(0)
                 lease = pick_domain_id()
                 cmd = [sys.executable, "-m", "gra_sil.cli", "run", case, "--controller", ctrl,
-                       "--bag", str(bag), "--domain", str(int(lease)), "--quiet"]
+                       "--bag", str(bag_of[case, ctrl]), "--domain", str(int(lease)), "--quiet"]
                 proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                         text=True)
-                running.append((f"{case}/{ctrl}", proc, lease, time.monotonic()))
+                running.append((case, ctrl, proc, lease, time.monotonic()))
             time.sleep(0.2)
             for item in list(running):
-                name, proc, lease, t0 = item
+                case, ctrl, proc, lease, t0 = item
+                name = f"{case}/{ctrl}"
                 if proc.poll() is None:
                     if time.monotonic() - t0 > timeout:
                         proc.kill()
@@ -75,24 +76,23 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
                     raise ReproduceError(f"{name} failed (status {proc.returncode}):\n"
                                          f"{err[-3000:]}")
                 done += 1
-                case, ctrl = name.split("/")
                 waiting[case].discard(ctrl)
                 if case_done is not None and not waiting[case]:
-                    case_done(case, [bag_dir / f"{case}-{c}.mcap" for c in controllers])
+                    case_done(case, [bag_of[case, c] for c in controllers])
                 if progress:
-                    line = (f"  [{done:2d}/{len(queue)}] {name:16s} done   elapsed "
+                    line = (f"  [{done:2d}/{len(bag_of)}] {name:16s} done   elapsed "
                             f"{time.monotonic() - start:6.1f} s")
                     print(line, file=sys.stderr, flush=True)
             if tty and running:
-                names = ", ".join(n for n, *_ in running)
+                names = ", ".join(f"{case}/{ctrl}" for case, ctrl, *_ in running)
                 print(f"\r  running: {names:60s}", end="", file=sys.stderr, flush=True)
     finally:
-        for _name, proc, lease, _t0 in running:
+        for _case, _ctrl, proc, lease, _t0 in running:
             proc.kill()
             lease.release()
     if tty:
         print(file=sys.stderr)
-    return bags
+    return list(bag_of.values())
 
 
 def _lower_priority() -> None:
