@@ -5,7 +5,7 @@ publisher sends, and those bytes back into a numpy row, in the same process and 
 
 * baseline, what the nodes used to do: ``Packer.pack`` (a ``Float64MultiArray``), then
   ``rclpy.serialization.serialize_message``; ``deserialize_message``, then ``unpack``;
-* ``gra_common.cdr.RowCodec.encode`` / ``decode``, what the nodes do now.
+* ``gra_contract.cdr.RowCodec.encode`` / ``decode``, what the nodes do now.
 
 ``serialize_message`` stands in for the conversion and serialisation ``Publisher.publish`` does
 inside rclpy, and ``deserialize_message`` for what a non-raw subscription does before the
@@ -22,9 +22,9 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
-from gra_common.cdr import RowCodec
-from gra_common.contract import HEADER
-from gra_common.ros_msgs import Packer, unpack
+from gra_contract.cdr import RowCodec
+from gra_contract.topics import HEADER
+from gra_ros.messages import Packer, unpack
 
 
 def _best(fn, n: int, repeat: int) -> float:
@@ -58,7 +58,7 @@ def main() -> int:
     dec = _best(lambda: codec.decode(ours), args.rows, args.repeat)
     print(f"row of {len(fields)} doubles, best of {args.repeat} x {args.rows} rows")
     for name, e, d in (("rclpy message objects", enc_base, dec_base),
-                       ("gra_common.cdr", enc, dec)):
+                       ("gra_contract.cdr", enc, dec)):
         print(f"{name:22s}: encode {e * 1e6:6.2f} us  decode {d * 1e6:6.2f} us")
     print(f"speed-up (baseline / codec): encode {enc_base / enc:5.1f}x  decode "
           f"{dec_base / dec:5.1f}x  round trip {(enc_base + dec_base) / (enc + dec):5.1f}x")

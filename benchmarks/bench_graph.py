@@ -15,7 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from gra_common.ros_env import isolated_env, pick_domain_id
+from gra_ros.env import isolated_env, pick_domain_id
 
 HERE = Path(__file__).resolve().parent
 

@@ -15,7 +15,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
-from gra_common.ros_msgs import DATA_QOS, LATCHED_QOS
+from gra_ros.messages import DATA_QOS, LATCHED_QOS
 
 
 def main() -> int:
@@ -43,7 +43,7 @@ def main() -> int:
     announced, started = 0.0, False
     while rclpy.ok():
         executor.spin_once(timeout_sec=0.01)
-        # Repeated until started, as the gra-sil nodes do (see gra_common.rosnode).
+        # Repeated until started, as the gra-sil nodes do (see gra_ros.node).
         if not started and pub.get_subscription_count() >= 1 and (
             time.monotonic() - announced > 0.25
         ):

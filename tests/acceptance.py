@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gra_plant.model import StateSpaceModel
+from gra_design.statespace import StateSpaceModel
 
 DEG = math.pi / 180.0
 GUST_END = 3.0  # s: the Table 2 gust starting at 1 s has passed and the loads have rung down
@@ -30,8 +30,8 @@ class BagRun:
 
 
 def bag_run(path: Path) -> BagRun:
-    from gra_common.bag import read_bag
-    from gra_common.contract import TOPICS
+    from gra_bag.bag import read_bag
+    from gra_contract.topics import TOPICS
 
     bag = read_bag(path)
     return BagRun(

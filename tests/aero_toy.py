@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from gra_plant.model import INPUT_NAMES, REQUIRED_OUTPUTS, StateSpaceModel
+from gra_contract.topics import SURFACES
+from gra_design.statespace import REQUIRED_OUTPUTS, StateSpaceModel
 
 V = 241.4
 G0 = 9.80665
@@ -35,7 +36,7 @@ def build_toy(*, flexible_scale: float = 1.0) -> StateSpaceModel:
         Multiplies the aerodynamic forcing of the elastic modes (1 = nominal), to make an
         off-design plant for robustness tests.
     """
-    n, m = len(STATES), len(INPUT_NAMES)
+    n, m = len(STATES), len(SURFACES)
     idx = {s: i for i, s in enumerate(STATES)}
 
     def st(name: str) -> np.ndarray:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gra_common.ros_env import pick_domain_id
+from gra_ros.env import pick_domain_id
 
 GRA_SIL = [sys.executable, "-m", "gra_sil.cli"]
 
@@ -85,7 +85,7 @@ class FaultClient:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
-        from gra_common.contract import INJECT_SERVICE, STATUS_SERVICE
+        from gra_contract.topics import INJECT_SERVICE, STATUS_SERVICE
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         self.context = rclpy.Context()
@@ -99,7 +99,7 @@ class FaultClient:
 
     def inject(self, surface: str, kind: str, value: float = 0.0, amplitude: float = 0.0,
                frequency: float = 0.0, start_time: float = 0.0):
-        from gra_common.ros_msgs import call_service
+        from gra_ros.messages import call_service
 
         req = self.InjectFault.Request(surface=surface, kind=kind, value=value,
                                        amplitude=amplitude, frequency=frequency,
@@ -107,7 +107,7 @@ class FaultClient:
         return call_service(self.node, self.inject_client, req, 30.0, executor=self.executor)
 
     def status(self):
-        from gra_common.ros_msgs import call_service
+        from gra_ros.messages import call_service
 
         return call_service(self.node, self.status_client, self.FaultStatus.Request(), 30.0,
                             executor=self.executor)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import acceptance as acc
-from gra_common.scenario import load_scenario
+from gra_contract.scenario import load_scenario
 from gra_plant.runtime import plant_models
 from gra_sil.loop import run
 

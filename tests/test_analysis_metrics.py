@@ -30,7 +30,7 @@ from gra_analysis.metrics import (
     settling_time,
 )
 from gra_analysis.runs import RunError, load_run
-from gra_common.contract import (
+from gra_contract.topics import (
     COMMAND,
     DEFLECTION,
     FAULT_KINDS,
@@ -167,8 +167,8 @@ def write_bag(path, controller: str, scenario: str = "lip", n: int = N, diagnost
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    from gra_common.bag import FLOAT64_MULTIARRAY, BagWriter
-    from gra_common.ros_msgs import Packer
+    from gra_bag.bag import FLOAT64_MULTIARRAY, BagWriter
+    from gra_ros.messages import Packer
 
     arrays = synthetic_arrays(controller, scenario, n=n)
     packers = {key: Packer(fields) for key, (fields, _) in arrays.items()}

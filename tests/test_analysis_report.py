@@ -14,7 +14,7 @@ from gra_analysis.figures import FIGURE_TYPES, FigureError, scenario_figures
 from gra_analysis.replay import replay
 from gra_analysis.report import ReportError, case_of, compare, write_report
 from gra_analysis.runs import load_run
-from gra_common.contract import LOADS
+from gra_contract.topics import LOADS
 from test_analysis_metrics import write_npz
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -15,7 +15,7 @@ import yaml
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
-from gra_common.bag import (
+from gra_bag.bag import (
     FLOAT64_MULTIARRAY,
     BagError,
     BagWriter,
@@ -23,8 +23,8 @@ from gra_common.bag import (
     read_bag,
     type_hash,
 )
-from gra_common.contract import HEADER
-from gra_common.ros_msgs import DATA_QOS, Packer
+from gra_contract.topics import HEADER
+from gra_ros.messages import DATA_QOS, Packer
 
 CLOCK = "rosgraph_msgs/msg/Clock"
 DT_NS = 5_000_000  # 200 Hz
@@ -268,8 +268,8 @@ def test_prefixes_of_a_bag_recover_every_complete_chunk(recorded, tmp_path):
 _WRITER_SCRIPT = """
 import sys
 from rclpy.serialization import serialize_message
-from gra_common.bag import BagWriter
-from gra_common.ros_msgs import Packer
+from gra_bag.bag import BagWriter
+from gra_ros.messages import Packer
 packer = Packer(("k", "t", "x", "y"))
 bag = BagWriter(sys.argv[1])
 bag.add_metadata("gra_sil/run", {"seed": "11"})

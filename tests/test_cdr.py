@@ -7,9 +7,9 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
-from gra_common.cdr import CdrError, RowCodec, parse_header, row_time
-from gra_common.contract import HEADER
-from gra_common.ros_msgs import Packer, unpack
+from gra_contract.cdr import CdrError, RowCodec, parse_header, row_time
+from gra_contract.topics import HEADER
+from gra_ros.messages import Packer, unpack
 
 # Label lengths that exercise every padding case before the sizes and before the doubles.
 WIDTHS = [(), ("a",), ("ab",), ("ab", "c"), ("abc", "d"), tuple(f"x{i}" for i in range(25))]

@@ -8,22 +8,21 @@ import numpy as np
 import pytest
 
 from aero_toy import build_toy, closed_loop, one_minus_cosine
-from gra_common.contract import REFERENCE_FIELDS
-from gra_common.scenario import DEFAULT_NOISE_STD
+from gra_contract.scenario import DEFAULT_NOISE_STD
+from gra_contract.topics import REFERENCE_FIELDS, SENSOR_FIELDS
 from gra_controller.adaptive import ControllerError, FTCController, FTCParams
 from gra_controller.base import Controller
-from gra_controller.design_model import DesignModel, DesignModelError, Servo
 from gra_controller.openloop import OpenLoopController
 from gra_controller.reference import ReferenceModel
 from gra_controller.sof import SOFController, SOFError, SOFParams
-from gra_faults.actuator import ActuatorParams, servo_step
+from gra_design.actuator import ActuatorParams, servo_step
+from gra_design.design_model import DesignModel, DesignModelError, Servo
 from gra_faults.bank import ActuatorBank
 from gra_faults.faults import FaultSpec
 from gra_observer.uio import AdaptiveUIO
-from gra_plant.model import SENSOR_NAMES
 
 DT = 0.005
-STD = np.array([DEFAULT_NOISE_STD[s] for s in SENSOR_NAMES])
+STD = np.array([DEFAULT_NOISE_STD[s] for s in SENSOR_FIELDS])
 SERVO = Servo.from_params(ActuatorParams())
 
 
@@ -78,7 +77,7 @@ def test_design_model_drops_kinematics_and_builds_eq6(toy, dm_servo):
     assert np.array_equal(dm.B_r[n + na :], np.eye(2))
     # Every kept state is reachable from the full model's numbering, and no dropped state
     # is read by what is measured.
-    full = toy.output_rows(SENSOR_NAMES)
+    full = toy.output_rows(SENSOR_FIELDS)
     drop = [toy.state_index(s) for s in dm.dropped]
     assert np.all(dm.S_meas @ toy.C[full][:, drop] == 0.0)
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from gra_common.contract import FAULT_KINDS, FAULT_TRUTH_FIELDS, SURFACES
-from gra_faults.actuator import ActuatorError, ActuatorParams, follow_target, servo_step
+from gra_contract.topics import FAULT_KINDS, FAULT_TRUTH_FIELDS, SURFACES
+from gra_design.actuator import ActuatorError, ActuatorParams, follow_target, servo_step
 from gra_faults.bank import ActuatorBank
 from gra_faults.faults import FaultError, FaultSpec
 

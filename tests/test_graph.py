@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 import acceptance as acc
-from gra_common.bag import read_bag
-from gra_common.contract import FAULT_TRUTH, NODES, TOPICS
-from gra_common.scenario import load_scenario
+from gra_bag.bag import read_bag
+from gra_contract.scenario import load_scenario
+from gra_contract.topics import FAULT_TRUTH, NODES, TOPICS
 from gra_sil.loop import run as run_loop
 from graphrun import (
     FaultClient,
@@ -215,7 +215,7 @@ def test_section5_claims_hold_in_the_recorded_bags(section5_bags, bag_runs):
     """The control issue's claims, judged from the graph's bags alone."""
     import io
 
-    from gra_plant.model import StateSpaceModel
+    from gra_design.statespace import StateSpaceModel
 
     # The plant matrices travel in the bag: judge with those, not with today's code.
     blob = read_bag(section5_bags["normal", "ftc"]).attachments["plant_model.npz"].data

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from gra_common.ros_env import isolated_env, pick_domain_id
+from gra_ros.env import isolated_env, pick_domain_id
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "gra_interfaces"
 INJECT = "/gra/faults/inject"
@@ -100,8 +100,8 @@ import sys, time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from gra_interfaces.srv import InjectFault
-from gra_common.contract import FAULT_KINDS, SURFACES
-from gra_common.ros_msgs import FAST_NODE_KWARGS
+from gra_contract.topics import FAULT_KINDS, SURFACES
+from gra_ros.messages import FAST_NODE_KWARGS
 
 rclpy.init()
 node = rclpy.create_node("fault_stub", **FAST_NODE_KWARGS)
@@ -146,7 +146,7 @@ def test_inject_fault_service_across_two_processes(ros_env):
     from gra_interfaces.srv import InjectFault
     from rclpy.executors import SingleThreadedExecutor
 
-    from gra_common.ros_msgs import FAST_NODE_KWARGS, call_service
+    from gra_ros.messages import FAST_NODE_KWARGS, call_service
 
     server = subprocess.Popen(
         [sys.executable, "-c", _SERVER, "20", "2"], env=ros_env, stdout=subprocess.PIPE, text=True
@@ -199,7 +199,7 @@ def test_a_server_on_another_domain_is_not_seen(ros_env):
     from gra_interfaces.srv import InjectFault
     from rclpy.executors import SingleThreadedExecutor
 
-    from gra_common.ros_msgs import FAST_NODE_KWARGS, call_service
+    from gra_ros.messages import FAST_NODE_KWARGS, call_service
 
     with pick_domain_id() as other:
         assert int(other) != int(ros_env["ROS_DOMAIN_ID"])
@@ -239,7 +239,7 @@ def test_an_unanswered_call_times_out(ros_env):
     from gra_interfaces.srv import InjectFault
     from rclpy.executors import SingleThreadedExecutor
 
-    from gra_common.ros_msgs import FAST_NODE_KWARGS, call_service
+    from gra_ros.messages import FAST_NODE_KWARGS, call_service
 
     context = rclpy.Context()
     rclpy.init(context=context)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gra_common.lockstep import ComputeStats, StepSync
+from gra_contract.lockstep import ComputeStats, StepSync
 
 
 def row(k, v=0.0):

@@ -5,8 +5,9 @@ import pytest
 import scipy.io
 from scipy.signal import lsim
 
+from gra_contract.topics import SURFACES
+from gra_design.statespace import REQUIRED_OUTPUTS, ModelError, StateSpaceModel
 from gra_plant.gust import one_minus_cosine
-from gra_plant.model import INPUT_NAMES, REQUIRED_OUTPUTS, ModelError, StateSpaceModel
 
 N_STATES = 6
 STATES = tuple(f"s{i}" for i in range(N_STATES))
@@ -111,7 +112,7 @@ def test_mat_file_with_cell_or_char_name_arrays(tmp_path, names_as):
     def names(seq):
         return np.array(seq, dtype=object) if names_as == "cell" else np.array(seq)
 
-    content = {**mats, "state_names": names(STATES), "input_names": names(INPUT_NAMES),
+    content = {**mats, "state_names": names(STATES), "input_names": names(SURFACES),
                "output_names": names(REQUIRED_OUTPUTS)}
     path = tmp_path / "plant.mat"
     scipy.io.savemat(path, content)
@@ -200,23 +201,24 @@ def test_bad_meta_json_and_complex_matrices_are_refused(tmp_path):
 
 
 def test_run_models_file_gives_the_built_models_exactly_and_refuses_a_foreign_scenario(tmp_path):
-    from gra_common.scenario import ScenarioError, load_scenario
-    from gra_plant.runtime import plant_models, run_models, save_models
+    from gra_contract.scenario import ScenarioError, load_scenario
+    from gra_design.bundle import load_models, write_models
+    from gra_plant.runtime import plant_models
 
     scenario = load_scenario("lip")
     stiffer = scenario.with_overrides(perturb={"stiffness_scale": 1.05})
     built = plant_models(scenario)
-    path = save_models(tmp_path / "models.npz", scenario, built)
-    loaded = run_models(scenario, path)
+    path = write_models(tmp_path / "models.npz", scenario, *built)
+    loaded = load_models(path, scenario)
     for b, m in zip(built, loaded, strict=True):
         for key in ("A", "B", "Bg", "C", "Dg"):
             assert np.array_equal(getattr(b, key), getattr(m, key))
         assert b.state_names == m.state_names and b.output_names == m.output_names
         assert m.meta["flight_condition"] == b.meta["flight_condition"]
     with pytest.raises(ScenarioError, match="was written for"):
-        run_models(stiffer, path)
+        load_models(path, stiffer)
     (tmp_path / "junk.npz").write_text("not a zip")
     with pytest.raises(ScenarioError, match="not a gra-sil models file"):
-        run_models(scenario, tmp_path / "junk.npz")
+        load_models(tmp_path / "junk.npz", scenario)
     with pytest.raises(ScenarioError, match="not a gra-sil models file"):
-        run_models(scenario, tmp_path / "missing.npz")
+        load_models(tmp_path / "missing.npz", scenario)

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from aero_toy import build_toy, one_minus_cosine
-from gra_common.scenario import DEFAULT_NOISE_STD
-from gra_controller.design_model import DesignModel, Servo
+from gra_contract.scenario import DEFAULT_NOISE_STD
+from gra_contract.topics import SENSOR_FIELDS
+from gra_design.design_model import DesignModel, Servo
 from gra_observer.estimation import EstimationError, FaultEstimatorParams
 from gra_observer.uio import MATCH_TOL, AdaptiveUIO, ObserverError, ObserverParams
-from gra_plant.model import SENSOR_NAMES
 
 DT = 0.005
-STD = np.array([DEFAULT_NOISE_STD[s] for s in SENSOR_NAMES])
+STD = np.array([DEFAULT_NOISE_STD[s] for s in SENSOR_FIELDS])
 
 
 @pytest.fixture(scope="module")

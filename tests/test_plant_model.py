@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import yaml
 
+from gra_design.statespace import REQUIRED_OUTPUTS, StateSpaceModel
 from gra_plant.builder import build_model, short_period_2dof, trim_1g
 from gra_plant.config import ConfigError, load_aircraft_config
 from gra_plant.flutter import flutter_speed
 from gra_plant.gust import one_minus_cosine
-from gra_plant.model import REQUIRED_OUTPUTS, StateSpaceModel
 from gra_plant.summary import summarise
 
 V, G = 241.4, 9.80665

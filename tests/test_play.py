@@ -20,8 +20,11 @@ import pytest
 
 from gra_analysis.play import Pacer, PlayError, PlayOptions, scan_bag, select_topics
 from gra_analysis.runs import load_run
-from gra_common.contract import consumed_by, published_by
-from gra_common.ros_env import isolated_env, pick_domain_id
+from gra_contract.scenario import load_scenario
+from gra_contract.topics import consumed_by, published_by
+from gra_design.bundle import write_models
+from gra_plant.runtime import plant_models
+from gra_ros.env import isolated_env, pick_domain_id
 from test_analysis_metrics import write_bag
 
 PLAYED = ("/gra/plant/sensors", "/gra/plant/loads")
@@ -35,7 +38,7 @@ class Listener:
         import rclpy
         from std_msgs.msg import Float64MultiArray, String
 
-        from gra_common.ros_msgs import DATA_QOS, LATCHED_QOS
+        from gra_ros.messages import DATA_QOS, LATCHED_QOS
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -199,12 +202,15 @@ def test_observer_rerun_on_a_recorded_bag_reproduces_its_estimates(tmp_path, dom
     # Dummy (silent) publishers of the observer's inputs let it announce readiness as soon as
     # its outputs are matched to this listener, before anything is played.
     listener = Listener(domain, outputs, ready=True, dummy_publishers=inputs)
+    # A node started by hand loads the run's models from a file, as the bringup writes it.
+    scenario = load_scenario(recorded.scenario["source"])
+    models = write_models(tmp_path / "models.npz", scenario, *plant_models(scenario))
     observer = None
     try:
         observer = subprocess.Popen(
             [sys.executable, "-m", "gra_observer.node", "--ros-args",
              "-p", f"scenario:={recorded.scenario['source']}", "-p", "rate:=200.0",
-             "-p", "duration:=0.5", "-p", "record:=false"],
+             "-p", "duration:=0.5", "-p", "record:=false", "-p", f"models:={models}"],
             env=isolated_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True,
         )

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from gra_common.ros_env import (
+from gra_ros.env import (
     DEFAULT_DOMAIN_RANGE,
     FASTDDS_PROFILES,
     FASTDDS_PROFILES_VAR,
@@ -147,7 +147,7 @@ def test_a_released_id_can_be_leased_again(lock_dir):
 def test_a_lease_excludes_other_processes(lock_dir):
     code = (
         "import sys\n"
-        "from gra_common.ros_env import pick_domain_id, DomainError\n"
+        "from gra_ros.env import pick_domain_id, DomainError\n"
         "try:\n"
         f"    pick_domain_id(210, 210, lock_dir={str(lock_dir)!r}, check_ports=False)\n"
         "except DomainError:\n"

@@ -8,8 +8,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from gra_common.contract import FAULT_EVENTS_TOPIC, HEADER, LOADS, READY_TOPIC, SENSORS, TOPICS
-from gra_common.ros_msgs import (
+from gra_contract.topics import FAULT_EVENTS_TOPIC, HEADER, LOADS, READY_TOPIC, SENSORS, TOPICS
+from gra_ros.messages import (
     CLOCK_QOS,
     DATA_QOS,
     DIAGNOSTICS_QOS,

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from gra_common.scenario import ScenarioError, load_scenario, parse_scenario
-from gra_common.units import UnitError, parse_quantity
+from gra_contract.scenario import ScenarioError, load_scenario, parse_scenario
+from gra_contract.units import UnitError, parse_quantity
 
 BASE = {"name": "t", "duration": 1.0, "rate": 200}
 

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from gra_common.scenario import ScenarioError, load_scenario
+from gra_contract.scenario import ScenarioError, load_scenario
 from gra_plant.gust import cs25_design_gust_velocity, cs25_flight_profile_alleviation
 from gra_sil.sweep import CLASS_MASSES, format_table, gust_scenario, parse_range, sweep
 from graphrun import child_env

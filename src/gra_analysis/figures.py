@@ -26,7 +26,7 @@ from matplotlib.lines import Line2D
 
 from gra_analysis.metrics import actuator_limits, join_steps
 from gra_analysis.runs import Run, unique_labels
-from gra_common.contract import (
+from gra_contract.topics import (
     DEFLECTION,
     FAULT_TRUTH,
     LOADS,

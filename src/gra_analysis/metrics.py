@@ -14,7 +14,7 @@ gives the unit of each key.  The definitions:
 * **Surfaces** (applied deflection δ and rate of roa, ria, re): peak ``|δ|``, peak ``|δ'|``,
   time at saturation ``dt · #{k : |δ_k| >= δ_max - tol}`` and at the rate limit
   ``dt · #{k : |δ'_k| >= δ'_max - tol}``; the limits come from the scenario's ``actuator``
-  section (defaults of :class:`gra_faults.actuator.ActuatorParams`: 30°, 80°/s).
+  section (defaults of :class:`gra_design.actuator.ActuatorParams`: 30°, 80°/s).
 * **Fault estimation** (per faulted surface, l̂ vs l and f̂_a vs f_a of ``/gra/faults/truth``,
   Eq. 3): the error ``e_k = ẑ_k - z_{k-lag}`` (the observer's estimate at step k can only
   reflect the deflection applied over step k-1: it sees ``command_{k-1}`` and the sensors that
@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from gra_analysis.runs import Run, RunError, Signal
-from gra_common.contract import (
+from gra_contract.topics import (
     DEFLECTION,
     FAULT_TRUTH,
     LOADS,
@@ -235,7 +235,7 @@ def join_steps(a: Signal, b: Signal, lag: int = 0) -> tuple[np.ndarray, np.ndarr
 
 def actuator_limits(run: Run, options: MetricOptions | None = None) -> tuple[float, float]:
     """(max deflection rad, max rate rad/s): options, else the scenario, else the defaults."""
-    from gra_faults.actuator import ActuatorError, ActuatorParams
+    from gra_design.actuator import ActuatorError, ActuatorParams
 
     opts = options or MetricOptions()
     section = run.scenario_value("actuator") or {}

@@ -3,7 +3,7 @@
 The messages go out as recorded: raw CDR payloads (no decode, no re-encode) through rclpy
 publishers of the recorded types, in the recorded (file) order, on the recorded topics
 (``/clock`` included), with the contract's QoS for each topic (reliable keep-all for the
-``/gra`` data topics and ``/clock``, :func:`gra_common.ros_msgs.qos_for_topic`).
+``/gra`` data topics and ``/clock``, :func:`gra_ros.messages.qos_for_topic`).
 
 Timing: message ``i`` leaves at ``t_wall_0 + (τ_i - τ_0) / rate`` where ``τ`` is the recorded
 log time (simulated time) made non-decreasing in file order; ``rate = 0`` sends as fast as
@@ -12,7 +12,7 @@ possible, still in order.  Before the first message every publisher must be matc
 volatile topic go nowhere).  After the last one the player waits until every reliable
 subscriber has acknowledged everything.
 
-The player joins an isolated domain (:func:`gra_common.ros_env.isolated_env`): the given id,
+The player joins an isolated domain (:func:`gra_ros.env.isolated_env`): the given id,
 else ``$ROS_DOMAIN_ID``, else a free leased one, which it prints so other processes can join.
 
 Only :func:`play` imports rclpy; reading the bag (:func:`scan_bag`, :func:`iter_messages`) and
@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gra_common.contract import NAMESPACE
+from gra_contract.topics import NAMESPACE
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _PUBLISH_RETRY_S = 30.0  # give up on a publisher that stays blocked this long
@@ -244,7 +244,7 @@ def _message_class(msgtype: str) -> Any:
 def _qos(topic: str) -> Any:
     from rclpy.qos import QoSProfile
 
-    from gra_common.ros_msgs import DATA_QOS, PackError, qos_for_topic
+    from gra_ros.messages import DATA_QOS, PackError, qos_for_topic
 
     if topic.startswith(NAMESPACE + "/"):
         try:
@@ -289,7 +289,7 @@ def play(opts: PlayOptions) -> PlayResult:
         On an unreadable bag, an unknown topic or type, subscribers that do not appear within
         ``wait_timeout`` or acknowledgements that do not arrive within ``ack_timeout``.
     """
-    from gra_common.ros_env import DomainError, isolated_env
+    from gra_ros.env import DomainError, isolated_env
 
     path = Path(opts.bag)
     index = scan_bag(path)
@@ -308,7 +308,7 @@ def play(opts: PlayOptions) -> PlayResult:
     import rclpy
     from rclpy.duration import Duration
 
-    from gra_common.ros_msgs import FAST_NODE_KWARGS
+    from gra_ros.messages import FAST_NODE_KWARGS
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)

@@ -29,7 +29,7 @@ from gra_analysis.metrics import (
     run_metrics,
 )
 from gra_analysis.runs import Run, unique_labels
-from gra_common.contract import SURFACES
+from gra_contract.topics import SURFACES
 
 #: Paper section of each case.
 SECTIONS: dict[str, str] = {"normal": "5.1", "loe": "5.2", "lip": "5.3", "ofc": "5.4"}

@@ -7,7 +7,7 @@ health reports and, for a bag cut short, how much of it was recovered.
 
 Two sources are understood:
 
-* MCAP bags written by the recorder (read with :func:`gra_common.bag.read_bag`, which needs no
+* MCAP bags written by the recorder (read with :func:`gra_bag.bag.read_bag`, which needs no
   ROS): the scenario comes from the ``gra_sil.scenario`` metadata record (a flattened mapping of
   strings), the controller from ``gra_sil.run``, the model units from the ``plant_model.npz``
   attachment, fault requests from ``/gra/faults/events`` and node health from ``/diagnostics``;
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.contract import (
+from gra_contract.topics import (
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     FAULT_EVENTS_TOPIC,
@@ -264,7 +264,7 @@ def _signal(key: str, fields: Sequence[str], data: np.ndarray) -> Signal:
 
 
 def _load_mcap(path: Path) -> Run:
-    from gra_common.bag import BagError, read_bag
+    from gra_bag.bag import BagError, read_bag
 
     try:
         bag = read_bag(path)

@@ -75,11 +75,11 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.design import DesignError, as_vector, check_dt, dlyap
+from gra_contract.topics import SENSOR_FIELDS
 from gra_controller.base import reference_row
-from gra_controller.design_model import TRACKED, DesignModel
 from gra_controller.reference import ReferenceModel, ReferenceParams, design_gust
-from gra_plant.model import SENSOR_NAMES
+from gra_design.design_model import TRACKED, DesignModel
+from gra_design.linear import DesignError, as_vector, check_dt, dlyap
 
 
 class ControllerError(DesignError):
@@ -230,7 +230,7 @@ class FTCController:
         Nm = sd.Gam_f.T @ self.P_mp @ sd.Gam_f
         self.N_alloc = 0.5 * (Nm + Nm.T)
         self._r = np.array([p.theta_r, p.alpha_r])
-        self._yr_index = np.array([SENSOR_NAMES.index(s) for s in TRACKED])
+        self._yr_index = np.array([SENSOR_FIELDS.index(s) for s in TRACKED])
         # Regressor normalisation: 10 % of the RMS state of M under the design gust.
         V = float(dm.source.meta.get("flight_condition", {}).get("V", 241.4))
         w = design_gust(dt, int(round(1.0 / dt)), V, p.reference.gust_w0,
@@ -337,7 +337,7 @@ class FTCController:
             raise ControllerError("the FTC controller needs x_hat, l_hat and fa_hat from the "
                                   "observer")
         try:
-            y_all = as_vector("y_meas", y_meas, len(SENSOR_NAMES))
+            y_all = as_vector("y_meas", y_meas, len(SENSOR_FIELDS))
             x_hat = as_vector("x_hat", x_hat, dm.n_p)
             l_hat = np.clip(as_vector("l_hat", l_hat, dm.n_u), 0.0, 1.0)
             fa_hat = as_vector("fa_hat", fa_hat, dm.n_u)

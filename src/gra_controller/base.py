@@ -7,7 +7,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from gra_common.contract import REFERENCE_FIELDS
+from gra_contract.topics import REFERENCE_FIELDS
 
 
 def reference_row(values: Mapping[str, float]) -> np.ndarray:
@@ -37,7 +37,7 @@ class Controller(Protocol):
 
     Per step ``k`` the loop calls ``step(k, y_meas, x_hat, l_hat, fa_hat)`` with the Table 3
     sensors of step k and the observer's estimates for step k, and gets the surface commands
-    (rad, ``roa, ria, re``) and one row of ``gra_common.contract.REFERENCE_FIELDS``
+    (rad, ``roa, ria, re``) and one row of ``gra_contract.topics.REFERENCE_FIELDS``
     (``theta_m, q_m, alpha_m, theta_r, alpha_r, x_c_theta, x_c_alpha``; NaN model outputs
     where a controller has no reference model, ``x_c`` those of the next step).  Controllers
     that do not use the observer ignore its arguments (``None`` is accepted).  ``x_c`` are the

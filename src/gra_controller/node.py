@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gra_common.contract import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
-from gra_common.rosnode import GraNode, NodeSetupError, param_descriptor, run_node
-from gra_common.scenario import CONTROLLERS
+from gra_contract.scenario import CONTROLLERS
+from gra_contract.topics import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
 from gra_controller.runtime import ControllerRuntime
-from gra_plant.runtime import run_models
+from gra_ros.node import GraNode, NodeSetupError, param_descriptor, run_node
 
 
 class ControllerNode(GraNode):
@@ -22,7 +21,7 @@ class ControllerNode(GraNode):
             raise NodeSetupError(
                 f"parameter mode: must be one of {list(CONTROLLERS)}, got {mode!r}"
             )
-        nominal = run_models(self.scenario, self.models_file)[0]
+        nominal = self.run_models()[0]
         self.runtime = ControllerRuntime(self.scenario, nominal, mode)
 
     def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:

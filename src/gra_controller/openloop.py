@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gra_contract.topics import SURFACES
 from gra_controller.base import StaticLaw, reference_row_without_model
-from gra_plant.model import INPUT_NAMES
 
 
 class OpenLoopController(StaticLaw):
@@ -25,4 +25,4 @@ class OpenLoopController(StaticLaw):
         fa_hat: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Return zero commands and the reference row (NaN model outputs, r)."""
-        return np.zeros(len(INPUT_NAMES)), self._row.copy()
+        return np.zeros(len(SURFACES)), self._row.copy()

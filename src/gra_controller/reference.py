@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.design import (
+from gra_design.design_model import DesignModel
+from gra_design.linear import (
     DesignError,
     as_vector,
     check_dt,
@@ -37,7 +38,6 @@ from gra_common.design import (
     dlqr,
     spectral_radius,
 )
-from gra_controller.design_model import DesignModel
 
 
 class ReferenceError(DesignError):

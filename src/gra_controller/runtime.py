@@ -10,26 +10,13 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.contract import OBSERVER_FAULTS, OBSERVER_STATE, SENSORS, SURFACES
-from gra_common.lockstep import check_step
-from gra_common.scenario import CONTROLLERS, Scenario, ScenarioError
-from gra_controller.design_model import DesignModel, Servo
-from gra_plant.model import SENSOR_NAMES, StateSpaceModel
+from gra_contract.lockstep import check_step
+from gra_contract.scenario import CONTROLLERS, Scenario, ScenarioError
+from gra_contract.topics import OBSERVER_FAULTS, OBSERVER_STATE, SENSORS, SURFACES
+from gra_design.design_model import DesignModel, design_model_for, sensor_std
+from gra_design.statespace import StateSpaceModel
 
 _N = len(SURFACES)
-
-
-def design_model_for(scenario: Scenario, nominal: StateSpaceModel) -> DesignModel:
-    """The design model of a run: the nominal plant with the scenario's healthy servo."""
-    from gra_faults.actuator import ActuatorParams
-
-    servo = Servo.from_params(ActuatorParams.from_mapping(scenario.actuator))
-    return DesignModel.from_model(nominal, servo=servo)
-
-
-def sensor_std(scenario: Scenario) -> dict[str, float]:
-    """The scenario's sensor-noise standard deviations by sensor name (design weights)."""
-    return dict(zip(SENSOR_NAMES, scenario.noise_std, strict=True))
 
 
 def make_controller(scenario: Scenario, dm: DesignModel, mode: str):

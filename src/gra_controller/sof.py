@@ -39,10 +39,10 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import minimize
 
-from gra_common.design import DesignError, as_vector, check_dt, spectral_radius
+from gra_contract.topics import SENSOR_FIELDS
 from gra_controller.base import StaticLaw, reference_row_without_model
-from gra_controller.design_model import DesignModel
-from gra_plant.model import SENSOR_NAMES
+from gra_design.design_model import DesignModel
+from gra_design.linear import DesignError, as_vector, check_dt, spectral_radius
 
 SOF_VERSION = "sof-h2-1"
 _STABILITY_TOL = 1e-6  # rad/s
@@ -98,9 +98,9 @@ class SOFParams:
 
     def __post_init__(self) -> None:
         sensors = tuple(str(s) for s in self.sensors)
-        unknown = [s for s in sensors if s not in SENSOR_NAMES]
+        unknown = [s for s in sensors if s not in SENSOR_FIELDS]
         if unknown:
-            raise SOFError(f"sensors: unknown {unknown} (Table 3: {list(SENSOR_NAMES)})")
+            raise SOFError(f"sensors: unknown {unknown} (Table 3: {list(SENSOR_FIELDS)})")
         if "alpha_nose" not in sensors:
             raise SOFError(f"sensors must include the nose vane 'alpha_nose', got {list(sensors)}")
         if len(set(sensors)) != len(sensors):
@@ -220,7 +220,7 @@ class SOFController(StaticLaw):
             raise SOFError(f"params must be SOFParams, got {type(params).__name__}")
         self = object.__new__(cls)
         self.dm, self.dt, self.params = design_model, check_dt(dt), params
-        self._index = np.array([SENSOR_NAMES.index(s) for s in params.sensors])
+        self._index = np.array([SENSOR_FIELDS.index(s) for s in params.sensors])
         prob = self._problem()
         key = self._cache_key(prob)
         path = cache_root(params.cache_dir) / f"sof-{key}.npz"
@@ -400,7 +400,7 @@ class SOFController(StaticLaw):
             If ``y_meas`` does not have 10 finite entries.
         """
         try:
-            y = as_vector("y_meas", y_meas, len(SENSOR_NAMES))
+            y = as_vector("y_meas", y_meas, len(SENSOR_FIELDS))
         except DesignError as exc:
             raise SOFError(str(exc)) from None
         u = np.clip(self.K @ y[self._index], -self.params.u_max, self.params.u_max)

@@ -2,12 +2,12 @@
 
 Per step k (time t, command u_c held over [t, t + dt]) and per surface:
 
-1. the healthy servo advances exactly over the step (:func:`gra_faults.actuator.servo_step`),
+1. the healthy servo advances exactly over the step (:func:`gra_design.actuator.servo_step`),
    giving delta_h at t + dt;
 2. the active fault maps delta_h to a target (:meth:`gra_faults.faults.FaultSpec.target`,
    evaluated at t + dt);
 3. the physical surface moves toward the target within the rate limit and the stops
-   (:func:`gra_faults.actuator.follow_target`).
+   (:func:`gra_design.actuator.follow_target`).
 
 Timing: :meth:`ActuatorBank.step` returns the surface position at the *end* of the step, and the
 plant holds it over [t, t + dt].  The command computed from the sensors of step k thus acts on
@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.contract import SURFACES
-from gra_faults.actuator import ActuatorError, ActuatorParams, follow_target, servo_step
+from gra_contract.topics import SURFACES
+from gra_design.actuator import ActuatorError, ActuatorParams, follow_target, servo_step
 from gra_faults.faults import FaultError, FaultSpec
 
 _N = len(SURFACES)

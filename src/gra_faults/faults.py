@@ -2,7 +2,7 @@
 
 A fault maps the healthy servo output delta_h of a surface to the position the surface is
 driven to (its *target*); the surface then follows the target within the rate limit and the
-stops (:func:`gra_faults.actuator.follow_target`):
+stops (:func:`gra_design.actuator.follow_target`):
 
 ========== ================================= ================ ============
 kind       target                            l_i (Eq. 3)      Table 1
@@ -26,8 +26,8 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from gra_common.contract import FAULT_KINDS, SURFACES
-from gra_common.units import UnitError, parse_quantity
+from gra_contract.topics import FAULT_KINDS, SURFACES
+from gra_contract.units import UnitError, parse_quantity
 
 _OFC = ("ofc_liquid", "ofc_solid")
 

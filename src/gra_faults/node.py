@@ -14,7 +14,8 @@ from gra_interfaces.msg import FaultEvent as FaultEventMsg
 from gra_interfaces.msg import FaultState
 from gra_interfaces.srv import FaultStatus, InjectFault
 
-from gra_common.contract import (
+from gra_contract.scenario import FaultEvent
+from gra_contract.topics import (
     COMMAND,
     DEFLECTION,
     FAULT_EVENTS_TOPIC,
@@ -23,10 +24,9 @@ from gra_common.contract import (
     INJECT_SERVICE,
     STATUS_SERVICE,
 )
-from gra_common.ros_msgs import EVENTS_QOS
-from gra_common.rosnode import GraNode, run_node, sim_stamp
-from gra_common.scenario import FaultEvent
 from gra_faults.runtime import FaultRuntime
+from gra_ros.messages import EVENTS_QOS
+from gra_ros.node import GraNode, run_node, sim_stamp
 
 
 class FaultNode(GraNode):

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from gra_common.contract import COMMAND, SURFACES
-from gra_common.lockstep import check_step
-from gra_common.scenario import FaultEvent, Scenario
+from gra_contract.lockstep import check_step
+from gra_contract.scenario import FaultEvent, Scenario
+from gra_contract.topics import COMMAND, SURFACES
 
 
 class FaultRuntime:
     """Three surface actuators with injectable faults, stepped by command rows."""
 
     def __init__(self, scenario: Scenario) -> None:
-        from gra_faults.actuator import ActuatorParams
+        from gra_design.actuator import ActuatorParams
         from gra_faults.bank import ActuatorBank
 
         self.scenario = scenario

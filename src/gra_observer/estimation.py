@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gra_common.design import DesignError
+from gra_design.linear import DesignError
 
 
 class EstimationError(DesignError):

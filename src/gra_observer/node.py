@@ -8,16 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from gra_common.contract import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
-from gra_common.rosnode import GraNode, run_node
+from gra_contract.topics import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
 from gra_observer.runtime import ObserverRuntime
-from gra_plant.runtime import run_models
+from gra_ros.node import GraNode, run_node
 
 
 class ObserverNode(GraNode):
     def __init__(self) -> None:
         super().__init__("observer", {SENSORS.key: 0, COMMAND.key: -1, REFERENCE.key: -1})
-        nominal = run_models(self.scenario, self.models_file)[0]
+        nominal = self.run_models()[0]
         self.runtime = ObserverRuntime(self.scenario, nominal)
         self.state_fields = OBSERVER_STATE.columns(self.runtime.state_names)
 

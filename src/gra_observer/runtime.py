@@ -6,12 +6,11 @@ import math
 
 import numpy as np
 
-from gra_common.contract import COMMAND, REFERENCE, SENSORS, SURFACES
-from gra_common.lockstep import check_step
-from gra_common.scenario import Scenario
-from gra_controller.design_model import DesignModel
-from gra_controller.runtime import design_model_for, sensor_std
-from gra_plant.model import StateSpaceModel
+from gra_contract.lockstep import check_step
+from gra_contract.scenario import Scenario
+from gra_contract.topics import COMMAND, REFERENCE, SENSORS, SURFACES
+from gra_design.design_model import DesignModel, design_model_for, sensor_std
+from gra_design.statespace import StateSpaceModel
 
 _XC = [REFERENCE.columns().index(f) for f in ("x_c_theta", "x_c_alpha")]
 

@@ -11,7 +11,7 @@ the deflection error of :mod:`gra_observer.estimation`).  ``J_o = I - H_o C_o`` 
 ``F_o = J_o A_o - K_o1 C_o`` is Schur -- the discrete counterpart of Hurwitz -- (Eq. 8), and
 ``K_o = K_o1 + K_o2`` with ``K_o2 = F_o H_o`` (Eq. 9); all three are checked at design.
 ``y_o = [y_s; u_h; x_c]`` is the measurement: sensors plus the two blocks the loop computes
-itself (see :mod:`gra_controller.design_model` for why they are measured).
+itself (see :mod:`gra_design.design_model` for why they are measured).
 
 Gust decoupling.  Deriving Eq. 11 in full, ``K_o y_p`` also carries the gust through the
 output feedthrough, so the error equation has ``(J_o B_w - K_o D_g) w_g - H_o D_g w_g'``
@@ -44,7 +44,9 @@ from typing import Any
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from gra_common.design import (
+from gra_design.actuator import servo_step
+from gra_design.design_model import DesignModel
+from gra_design.linear import (
     DesignError,
     check_dt,
     continuous_equivalent,
@@ -52,8 +54,6 @@ from gra_common.design import (
     dlyap,
     spectral_radius,
 )
-from gra_controller.design_model import DesignModel
-from gra_faults.actuator import servo_step
 from gra_observer.estimation import FaultEstimatorParams, FaultSplitter
 
 #: Relative tolerance of the matching-condition checks (Eqs. 8-10).
@@ -73,7 +73,7 @@ class ObserverParams:
     ----------
     sensor_std : mapping of str to float, optional
         Sensor noise standard deviations weighting the measurements (default: the scenario
-        defaults ``gra_common.scenario.DEFAULT_NOISE_STD``).
+        defaults ``gra_contract.scenario.DEFAULT_NOISE_STD``).
     decay_margin : float
         Minimum decay rate (rad/s) of every observer error mode (state and fault), > 0.
     input_std : float

@@ -40,9 +40,10 @@ from typing import Any
 
 import numpy as np
 
+from gra_contract.topics import SURFACES
+from gra_design.statespace import REQUIRED_OUTPUTS, StateSpaceModel
 from gra_plant import aero, rfa
 from gra_plant.config import ConfigError, load_aircraft_config, validate_aircraft_config
-from gra_plant.model import INPUT_NAMES, REQUIRED_OUTPUTS, StateSpaceModel
 from gra_plant.structure import (
     BeamModel,
     Modes,
@@ -342,7 +343,7 @@ def assemble(data: PlantData, V: float, q: float) -> dict[str, Any]:
     names: list[str] = ["x_a", "z_a", "theta"] + [f"eta_{i + 1}" for i in range(ne)]
     names += ["x_a_dot", "z_a_dot", "q"] + [f"eta_dot_{i + 1}" for i in range(ne)]
     names += ["lag_z_a_dot", "lag_theta"] + [f"lag_eta_{i + 1}" for i in range(ne)]
-    names += [f"lag_{s}" for s in INPUT_NAMES]
+    names += [f"lag_{s}" for s in SURFACES]
     names += [f"lag_gust_wing_{i + 1}" for i in range(ng - 1)] + ["lag_gust_tail"]
     names += [f"gust_delay_{i + 1}" for i in range(n_gd)]
     names += [f"downwash_delay_{i + 1}" for i in range(n_dw)]
@@ -645,7 +646,7 @@ def model_from_data(data: PlantData) -> StateSpaceModel:
     }
     return StateSpaceModel(
         A=mats["A"], B=mats["B"], Bg=mats["Bg"], C=mats["C"], Dg=mats["Dg"],
-        state_names=tuple(mats["state_names"]), input_names=INPUT_NAMES,
+        state_names=tuple(mats["state_names"]), input_names=SURFACES,
         output_names=tuple(mats["output_names"]), state_units=tuple(mats["state_units"]),
         input_units=("rad", "rad", "rad"), output_units=tuple(mats["output_units"]),
         meta=copy.deepcopy(meta),

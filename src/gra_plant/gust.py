@@ -5,7 +5,7 @@ gust reference point and its time derivative ``w_g_dot`` (m/s^2), the two fields
 ``/gra/plant/gust``.  Scenarios describe a gust with a small mapping and build it with
 :func:`make_gust`; the plant then asks :meth:`GustSource.at` once per step.
 
-Only numpy is used (plus the pure-Python unit parser of :mod:`gra_common.units`, so scenario
+Only numpy is used (plus the pure-Python unit parser of :mod:`gra_contract.units`, so scenario
 values such as ``"25 m"`` are accepted).
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.units import UnitError, parse_quantity
+from gra_contract.units import UnitError, parse_quantity
 
 #: ISA sea-level density (kg/m^3), the reference of equivalent airspeed.
 RHO0 = 1.225

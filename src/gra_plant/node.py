@@ -15,17 +15,17 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
-from gra_common.contract import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
-from gra_common.ros_msgs import CLOCK_QOS, LATCHED_QOS
-from gra_common.rosnode import GraNode, run_node, sim_stamp
-from gra_plant.runtime import PlantRuntime, run_models
+from gra_contract.topics import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
+from gra_plant.runtime import PlantRuntime
+from gra_ros.messages import CLOCK_QOS, LATCHED_QOS
+from gra_ros.node import GraNode, run_node, sim_stamp
 
 
 class PlantNode(GraNode):
     def __init__(self) -> None:
         super().__init__("plant", {DEFLECTION.key: 0})
         self.declare_parameter("wait_for_bringup", False)
-        plant = run_models(self.scenario, self.models_file)[1]
+        plant = self.run_models()[1]
         self.runtime = PlantRuntime(self.scenario, plant)
         self.state_fields = STATE.columns(self.runtime.model.state_names)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)

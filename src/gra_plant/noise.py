@@ -28,7 +28,7 @@ class SensorNoise:
     std : sequence of float or ndarray
         Standard deviation of each sensor (SI units of that sensor), >= 0.  The default
         per-sensor values are set by the scenario config
-        (``gra_common.scenario.DEFAULT_NOISE_STD``), not here.  A zero gives exact zeros.
+        (``gra_contract.scenario.DEFAULT_NOISE_STD``), not here.  A zero gives exact zeros.
     seed : int
         Non-negative seed.
 

@@ -7,19 +7,21 @@ literally the same arithmetic and agree to the last bit.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-from typing import Any
-
 import numpy as np
 
-from gra_common.contract import DEFLECTION, GUST, LOADS, SENSORS, STATE, Topic
-from gra_common.lockstep import check_step
-from gra_common.scenario import Scenario, ScenarioError
-from gra_plant.model import LOAD_NAMES, SENSOR_NAMES, ModelError, StateSpaceModel
-
-#: The two models of a run in one ``.npz``: arrays prefixed ``nominal.`` and ``plant.``.
-_ROLES = ("nominal", "plant")
+from gra_contract.lockstep import check_step
+from gra_contract.scenario import Scenario, ScenarioError
+from gra_contract.topics import (
+    DEFLECTION,
+    GUST,
+    LOAD_FIELDS,
+    LOADS,
+    SENSOR_FIELDS,
+    SENSORS,
+    STATE,
+    Topic,
+)
+from gra_design.statespace import StateSpaceModel
 
 
 def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
@@ -51,66 +53,6 @@ def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
     return nominal, build_model(config, perturb=dict(scenario.perturb))
 
 
-def _models_request(scenario: Scenario) -> dict[str, Any]:
-    """The scenario entries the two models depend on (and nothing else)."""
-    return {"plant_config": scenario.plant_config, "plant_matrices": scenario.plant_matrices,
-            "perturb": dict(sorted(scenario.perturb.items()))}
-
-
-def save_models(path: str | Path, scenario: Scenario,
-                models: tuple[StateSpaceModel, StateSpaceModel] | None = None) -> Path:
-    """Build a scenario's models once (:func:`plant_models`) and write both to one ``.npz``.
-
-    The bringup does this before it starts the nodes, so the plant, observer, controller and
-    recorder load the very same matrices instead of each building them again.
-    """
-    nominal, plant = models if models is not None else plant_models(scenario)
-    arrays: dict[str, np.ndarray] = {"request_json": np.array(
-        json.dumps(_models_request(scenario), sort_keys=True))}
-    for role, model in zip(_ROLES, (nominal, plant), strict=True):
-        arrays.update({f"{role}.{k}": v for k, v in model.to_arrays().items()})
-    path = Path(path)
-    with path.open("wb") as fh:
-        np.savez(fh, **arrays)
-    return path
-
-
-def run_models(scenario: Scenario, models_file: str | Path | None = None
-               ) -> tuple[StateSpaceModel, StateSpaceModel]:
-    """The nominal and plant models of a run: from ``models_file`` (:func:`save_models`) when
-    given, else built from the scenario.
-
-    Raises
-    ------
-    ScenarioError
-        If the file cannot be read, or was written for a scenario whose model entries (aircraft
-        config, matrices, perturbations) differ from this one's.
-    """
-    if not models_file:
-        return plant_models(scenario)
-    path = Path(models_file)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-        written = json.loads(str(arrays.pop("request_json").item()))
-    except (OSError, ValueError, KeyError) as exc:
-        raise ScenarioError(f"models file {path}: not a gra-sil models file ({exc})") from None
-    wanted = json.loads(json.dumps(_models_request(scenario), sort_keys=True))
-    if written != wanted:
-        raise ScenarioError(f"models file {path} was written for {written}, but this scenario "
-                            f"asks for {wanted}")
-    try:
-        nominal, plant = (
-            StateSpaceModel.from_arrays(
-                {k.removeprefix(f"{role}."): v for k, v in arrays.items()
-                 if k.startswith(f"{role}.")}, source=f"{path}:{role}")
-            for role in _ROLES
-        )
-    except ModelError as exc:
-        raise ScenarioError(str(exc)) from None
-    return nominal, plant
-
-
 class PlantRuntime:
     """Discretised aircraft with gust and noise, stepped by deflection rows.
 
@@ -132,8 +74,8 @@ class PlantRuntime:
         speed = float(self.model.meta.get("flight_condition", {}).get("V", 241.4))
         self.gust = make_gust(scenario.gust, V=speed, dt=scenario.dt)
         self.noise = SensorNoise(np.asarray(scenario.noise_std), seed=scenario.seed)
-        self._sensor_rows = self.model.output_rows(SENSOR_NAMES)
-        self._load_rows = self.model.output_rows(LOAD_NAMES)
+        self._sensor_rows = self.model.output_rows(SENSOR_FIELDS)
+        self._load_rows = self.model.output_rows(LOAD_FIELDS)
         self.x = np.zeros(self.model.n_states)
         self.k = 0
         self._wg = 0.0

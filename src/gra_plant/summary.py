@@ -1,4 +1,4 @@
-"""Human-readable summary of a :class:`~gra_plant.model.StateSpaceModel`.
+"""Human-readable summary of a :class:`~gra_design.statespace.StateSpaceModel`.
 
 Works for models from :func:`gra_plant.builder.build_model` (rich ``meta``: mode table,
 short period, flutter check) and for a user's own matrices (no meta: the eigen-frequencies of
@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from gra_design.statespace import StateSpaceModel
 from gra_plant.gust import one_minus_cosine
-from gra_plant.model import StateSpaceModel
 
 GUST_W0, GUST_V, GUST_L = 12.845, 241.4, 47.9
 

@@ -28,17 +28,19 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from gra_common.bag import BagWriter
-from gra_common.cdr import row_time
-from gra_common.contract import (
+from gra_bag.bag import BagWriter
+from gra_contract.cdr import row_time
+from gra_contract.scenario import load_scenario
+from gra_contract.topics import (
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     FAULT_EVENTS_TOPIC,
     PUBLISHER,
 )
-from gra_common.ros_msgs import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
-from gra_common.rosnode import ReadyAnnouncer
-from gra_common.scenario import load_scenario
+from gra_contract.version import software_version
+from gra_design.bundle import load_models
+from gra_ros.messages import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
+from gra_ros.node import ReadyAnnouncer
 
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
 
@@ -77,10 +79,11 @@ class RecorderNode(Node):
                         EVENTS_QOS, False)
 
     def _write_run_info(self, scenario) -> None:
-        from gra_plant.runtime import run_models
-        from gra_sil import __version__
-
-        nominal, plant = run_models(scenario, self.get_parameter("models").value)
+        models_file = self.get_parameter("models").value
+        if not models_file:
+            raise ValueError("parameter models: empty; the recorder attaches the run's models "
+                             "file, which `gra-sil run` writes")
+        nominal, plant = load_models(models_file, scenario)
         self.writer.add_metadata("gra_sil.scenario", _flatten(scenario.to_dict()))
         self.writer.add_metadata("gra_sil.run", {
             "controller": self.get_parameter("mode").value,
@@ -88,7 +91,7 @@ class RecorderNode(Node):
             "speed": str(self.get_parameter("speed").value),
             "seed": str(scenario.seed), "rate_hz": str(scenario.rate),
             "duration_s": str(scenario.duration), "n_steps": str(scenario.n_steps),
-            "scenario_digest": scenario.digest(), "software_version": __version__,
+            "scenario_digest": scenario.digest(), "software_version": software_version(),
             "units": "SI (rad, rad/s, m, m/s, m/s^2, N*m; n_z in g)",
         })
         for name, model in (("plant_model.npz", plant), ("design_model.npz", nominal)):

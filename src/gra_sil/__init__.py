@@ -1,3 +1,5 @@
-"""gra-sil application layer: command-line interface, scenarios and the monolithic loop."""
+"""gra-sil application layer: the CLI, the bringup supervisor, the monolithic loop, sweeps."""
 
-__version__ = "0.1.0"
+from gra_contract.version import software_version
+
+__version__ = software_version()

@@ -28,17 +28,18 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gra_common.contract import DIAGNOSTICS_TOPIC, INJECT_SERVICE, NODES
-from gra_common.ros_env import (
+from gra_contract.scenario import CONTROLLERS, Scenario, load_scenario, resolve_scenario_path
+from gra_contract.topics import DIAGNOSTICS_TOPIC, INJECT_SERVICE, NODES
+from gra_design.bundle import write_models
+from gra_plant.runtime import plant_models
+from gra_ros.env import (
     FASTDDS_PROFILES_VAR,
     DomainLease,
     isolated_env,
     pick_domain_id,
     validate_domain_id,
 )
-from gra_common.rosnode import CLOCK_MODES, ReadyAnnouncer
-from gra_common.scenario import CONTROLLERS, Scenario, load_scenario, resolve_scenario_path
-from gra_plant.runtime import save_models
+from gra_ros.node import CLOCK_MODES, ReadyAnnouncer
 
 #: Process start order: consumers first, the time master last.
 START_ORDER: tuple[str, ...] = ("recorder", "faults", "observer", "controller", "plant")
@@ -186,7 +187,7 @@ def run_graph(opts: RunOptions) -> RunReport:
     log_dir = bag.with_suffix(".logs")
     log_dir.mkdir(parents=True, exist_ok=True)
     # Built once here rather than in each of the four processes that need them.
-    models = save_models(log_dir / "models.npz", scenario)
+    models = write_models(log_dir / "models.npz", scenario, *plant_models(scenario))
 
     lease: DomainLease | None = None
     if opts.domain_id is not None:
@@ -241,7 +242,7 @@ def _supervise(opts: RunOptions, scenario: Scenario, bag: Path, domain: int,
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
-    from gra_common.ros_msgs import DIAGNOSTICS_QOS, call_service
+    from gra_ros.messages import DIAGNOSTICS_QOS, call_service
 
     node = Node("gra_bringup", context=context, start_parameter_services=False,
                 enable_rosout=False)

@@ -20,7 +20,7 @@ def _cmd_model(args: argparse.Namespace) -> int:
     from gra_plant.summary import summarise
 
     if args.matrices:
-        from gra_plant.model import StateSpaceModel
+        from gra_design.statespace import StateSpaceModel
 
         model = StateSpaceModel.load(args.matrices)
     else:
@@ -33,7 +33,7 @@ def _cmd_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from gra_common.scenario import load_scenario
+    from gra_contract.scenario import load_scenario
     from gra_sil.loop import run
 
     scenario = load_scenario(args.scenario).with_overrides(rate=args.rate, duration=args.duration)

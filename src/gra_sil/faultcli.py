@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 import os
 
-from gra_common.contract import FAULT_KINDS, INJECT_SERVICE, STATUS_SERVICE, SURFACES
-from gra_common.ros_env import isolated_env, validate_domain_id
-from gra_common.units import parse_quantity
+from gra_contract.topics import FAULT_KINDS, INJECT_SERVICE, STATUS_SERVICE, SURFACES
+from gra_contract.units import parse_quantity
+from gra_ros.env import isolated_env, validate_domain_id
 
 
 class FaultCliError(Exception):
@@ -30,7 +30,7 @@ def _call(domain: int, srv_type, name: str, request, timeout: float):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
-    from gra_common.ros_msgs import call_service
+    from gra_ros.messages import call_service
 
     env = isolated_env(domain)
     for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gra_common.contract import (
+from gra_contract.scenario import CONTROLLERS, Scenario, ScenarioError
+from gra_contract.topics import (
     COMMAND,
     DEFLECTION,
     FAULT_TRUTH,
@@ -29,8 +30,7 @@ from gra_common.contract import (
     TOPICS,
     Topic,
 )
-from gra_common.scenario import CONTROLLERS, Scenario, ScenarioError
-from gra_plant.model import StateSpaceModel
+from gra_design.statespace import StateSpaceModel
 
 
 @dataclass

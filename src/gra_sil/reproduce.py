@@ -17,8 +17,8 @@ from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
-from gra_common.ros_env import pick_domain_id
-from gra_common.scenario import CONTROLLERS, ScenarioError, resolve_scenario_path
+from gra_contract.scenario import CONTROLLERS, ScenarioError, resolve_scenario_path
+from gra_ros.env import pick_domain_id
 
 CASES: tuple[str, ...] = ("normal", "loe", "lip", "ofc", "midflight")
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gra_common.scenario import CONTROLLERS, Scenario, ScenarioError, load_scenario
+from gra_contract.scenario import CONTROLLERS, Scenario, ScenarioError, load_scenario
 
 #: Public E190-class masses (kg) and maximum operating altitude (m) for F_g.
 CLASS_MASSES = {"mtow": 51800.0, "mlw": 44000.0, "mzfw": 40900.0, "zmo": 12497.0}

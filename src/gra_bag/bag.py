@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from gra_common.cdr import CdrError, parse_header
+from gra_contract.cdr import CdrError, parse_header
 
 PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
@@ -212,7 +212,7 @@ def qos_profile_dict(qos: Any) -> dict[str, Any]:
 
 def _default_qos(topic: str) -> Any:
     try:
-        from gra_common.ros_msgs import qos_for_topic
+        from gra_ros.messages import qos_for_topic
 
         return qos_for_topic(topic)
     except (ImportError, ValueError):

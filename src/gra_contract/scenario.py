@@ -18,8 +18,8 @@ from typing import Any
 
 import yaml
 
-from gra_common.contract import FAULT_KINDS, SENSOR_FIELDS, SURFACES
-from gra_common.units import UnitError, parse_quantity
+from gra_contract.topics import FAULT_KINDS, SENSOR_FIELDS, SURFACES
+from gra_contract.units import UnitError, parse_quantity
 
 #: Bundled scenarios (the project is installed editable, so the source tree is at hand).
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "bringup" / "scenarios"

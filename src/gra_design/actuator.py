@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.units import UnitError, parse_quantity
+from gra_contract.units import UnitError, parse_quantity
 
 
 class ActuatorError(ValueError):

@@ -21,14 +21,11 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-#: Input order fixed by the topic contract (paper Section 5: only the right-hand surfaces).
-INPUT_NAMES: tuple[str, ...] = ("roa", "ria", "re")
-#: The first outputs, in this order: Table 3's ten sensors, then the wing-root loads.
-SENSOR_NAMES: tuple[str, ...] = (
-    "z", "theta", "q", "alpha", "a_z", "n_z", "z_wing", "theta_wing", "a_z_wing", "alpha_nose",
-)
-LOAD_NAMES: tuple[str, ...] = ("rbm", "rtm")
-REQUIRED_OUTPUTS: tuple[str, ...] = SENSOR_NAMES + LOAD_NAMES
+from gra_contract.topics import LOAD_FIELDS, SENSOR_FIELDS, SURFACES
+
+#: The first outputs, in this order: Table 3's ten sensors, then the wing-root loads.  The
+#: inputs are the contract's surfaces, in its order.
+REQUIRED_OUTPUTS: tuple[str, ...] = SENSOR_FIELDS + LOAD_FIELDS
 
 
 class ModelError(ValueError):
@@ -121,7 +118,7 @@ class StateSpaceModel:
     C: np.ndarray
     Dg: np.ndarray
     state_names: tuple[str, ...]
-    input_names: tuple[str, ...] = INPUT_NAMES
+    input_names: tuple[str, ...] = SURFACES
     output_names: tuple[str, ...] = REQUIRED_OUTPUTS
     state_units: tuple[str, ...] = ()
     input_units: tuple[str, ...] = ()
@@ -151,8 +148,8 @@ class StateSpaceModel:
         states = _as_names("state_names", self.state_names, n)
         inputs = _as_names("input_names", self.input_names, B.shape[1])
         outputs = _as_names("output_names", self.output_names, p)
-        if inputs != INPUT_NAMES:
-            raise ModelError(f"input_names must be {list(INPUT_NAMES)}, got {list(inputs)}")
+        if inputs != SURFACES:
+            raise ModelError(f"input_names must be {list(SURFACES)}, got {list(inputs)}")
         if outputs[: len(REQUIRED_OUTPUTS)] != REQUIRED_OUTPUTS:
             missing = [o for o in REQUIRED_OUTPUTS if o not in outputs]
             detail = f"missing {missing}" if missing else f"got {list(outputs[:12])}"

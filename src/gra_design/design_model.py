@@ -46,13 +46,15 @@ from typing import Any
 
 import numpy as np
 
-from gra_common.design import DesignError, check_dt, complement_rows, weighted_pinv, zoh
-from gra_common.scenario import DEFAULT_NOISE_STD
-from gra_plant.model import INPUT_NAMES, LOAD_NAMES, SENSOR_NAMES, StateSpaceModel
+from gra_contract.scenario import DEFAULT_NOISE_STD, Scenario
+from gra_contract.topics import LOAD_FIELDS, SENSOR_FIELDS, SURFACES
+from gra_design.actuator import ActuatorParams
+from gra_design.linear import DesignError, check_dt, complement_rows, weighted_pinv, zoh
+from gra_design.statespace import StateSpaceModel
 
 #: Outputs regulated by the integral states (Section 5.1: r = [theta_r, alpha_r]).
 TRACKED: tuple[str, ...] = ("theta", "alpha")
-SERVO_STATES: tuple[str, ...] = tuple(f"servo_{s}" for s in INPUT_NAMES)
+SERVO_STATES: tuple[str, ...] = tuple(f"servo_{s}" for s in SURFACES)
 INTEGRAL_STATES: tuple[str, ...] = ("xc_theta", "xc_alpha")
 
 
@@ -94,7 +96,7 @@ def _measurement_options(sens_drop: np.ndarray) -> dict[str, np.ndarray]:
     p = sens_drop.shape[0]
     eye = np.eye(p)
     reads = np.any(sens_drop != 0.0, axis=1)
-    out = {SENSOR_NAMES[i]: eye[i] for i in range(p) if not reads[i]}
+    out = {SENSOR_FIELDS[i]: eye[i] for i in range(p) if not reads[i]}
     bad = np.flatnonzero(reads)
     if bad.size < 2:
         return out
@@ -110,7 +112,7 @@ def _measurement_options(sens_drop: np.ndarray) -> dict[str, np.ndarray]:
         nz = np.flatnonzero(row)
         if nz.size == 2 and abs(row[nz].sum()) < 1e-12:
             a, b = (nz if row[nz[0]] > 0 else nz[::-1])
-            out[f"{SENSOR_NAMES[a]}-{SENSOR_NAMES[b]}"] = row
+            out[f"{SENSOR_FIELDS[a]}-{SENSOR_FIELDS[b]}"] = row
         else:
             out[f"derived_{i}"] = row
     return out
@@ -118,7 +120,7 @@ def _measurement_options(sens_drop: np.ndarray) -> dict[str, np.ndarray]:
 
 @dataclass(frozen=True)
 class Servo:
-    """Linear part of the healthy surface servo used in design (``gra_faults.actuator``).
+    """Linear part of the healthy surface servo used in design (``gra_design.actuator``).
 
     Parameters
     ----------
@@ -141,7 +143,7 @@ class Servo:
 
     @classmethod
     def from_params(cls, params: Any) -> Servo:
-        """From ``gra_faults.actuator.ActuatorParams`` (or anything with the same fields)."""
+        """From ``gra_design.actuator.ActuatorParams`` (or anything with the same fields)."""
         return cls(float(params.omega), float(params.max_deflection), float(params.max_rate))
 
 
@@ -259,26 +261,26 @@ class DesignModel:
             raise DesignModelError(f"servo must be a Servo or None, got {type(servo).__name__}")
         A, C = model.A, model.C
         r_rows = model.output_rows(TRACKED)
-        sens = C[model.output_rows(SENSOR_NAMES)]
-        feeds = _feeding(A, C[model.output_rows(TRACKED + LOAD_NAMES)], sens)
+        sens = C[model.output_rows(SENSOR_FIELDS)]
+        feeds = _feeding(A, C[model.output_rows(TRACKED + LOAD_FIELDS)], sens)
         kept = np.flatnonzero(feeds)
         drop = np.flatnonzero(~feeds)
         dropped = tuple(model.state_names[j] for j in drop)
-        for name in TRACKED + LOAD_NAMES:
+        for name in TRACKED + LOAD_FIELDS:
             row = C[model.output_index(name)]
             if np.any(row[drop] != 0.0):
                 bad = [model.state_names[j] for j in drop if row[j] != 0.0]
                 raise DesignModelError(f"output {name!r} reads dropped state(s) {bad}")
         options = _measurement_options(sens[:, drop])
-        readable = tuple(k for k in options if k in SENSOR_NAMES)
-        unmeasurable = tuple(s for s in SENSOR_NAMES if s not in readable)
+        readable = tuple(k for k in options if k in SENSOR_FIELDS)
+        unmeasurable = tuple(s for s in SENSOR_FIELDS if s not in readable)
         if measured is None:
-            chosen = tuple(k for k in options if derived or k in SENSOR_NAMES)
+            chosen = tuple(k for k in options if derived or k in SENSOR_FIELDS)
         else:
             chosen = tuple(str(s) for s in measured)
             for s in chosen:
                 if s not in options:
-                    why = ("reads a dropped state" if s in SENSOR_NAMES else "is not a Table 3 "
+                    why = ("reads a dropped state" if s in SENSOR_FIELDS else "is not a Table 3 "
                            "sensor nor a derived combination")
                     raise DesignModelError(f"measured {s!r} {why} (available: {list(options)})")
             if len(set(chosen)) != len(chosen):
@@ -293,7 +295,7 @@ class DesignModel:
             source=model, kept=kept, dropped=dropped, measured=chosen,
             unmeasurable=unmeasurable, S_meas=S, servo=servo,
             A=A[ix(kept, kept)].copy(), B=model.B[kept].copy(), Bg=model.Bg[kept].copy(),
-            C_s=(S @ sens)[:, kept], Dg_s=S @ model.Dg[model.output_rows(SENSOR_NAMES)],
+            C_s=(S @ sens)[:, kept], Dg_s=S @ model.Dg[model.output_rows(SENSOR_FIELDS)],
             C_r=C[ix(r_rows, kept)].copy(), Dg_r=model.Dg[r_rows].copy(),
         )
 
@@ -306,7 +308,7 @@ class DesignModel:
     @property
     def n_a(self) -> int:
         """Servo states (3 or 0)."""
-        return 0 if self.servo is None else len(INPUT_NAMES)
+        return 0 if self.servo is None else len(SURFACES)
 
     @property
     def n_c(self) -> int:
@@ -320,7 +322,7 @@ class DesignModel:
 
     @property
     def n_u(self) -> int:
-        return len(INPUT_NAMES)
+        return len(SURFACES)
 
     @property
     def n_y(self) -> int:
@@ -450,7 +452,7 @@ class DesignModel:
             # A noise-free run still needs design weights: zero keeps the default.
             if v > 0.0:
                 table[key] = v
-        std = np.array([table[s] for s in SENSOR_NAMES])
+        std = np.array([table[s] for s in SENSOR_FIELDS])
         return self.S_meas @ np.diag(std**2) @ self.S_meas.T
 
     def gust_reconstruction(
@@ -493,8 +495,8 @@ class DesignModel:
             If the vector does not have 10 finite entries.
         """
         y = np.asarray(y_sensors, dtype=float).reshape(-1)
-        if y.size != len(SENSOR_NAMES):
-            raise DesignModelError(f"sensor vector must have {len(SENSOR_NAMES)} entries "
+        if y.size != len(SENSOR_FIELDS):
+            raise DesignModelError(f"sensor vector must have {len(SENSOR_FIELDS)} entries "
                                    f"(Table 3 order), got {y.size}")
         if not np.all(np.isfinite(y)):
             raise DesignModelError(f"sensor vector has a non-finite entry: {y.tolist()}")
@@ -541,3 +543,14 @@ class DesignModel:
             "measured": list(self.measured), "unmeasurable": list(self.unmeasurable),
             "servo_omega": None if self.servo is None else self.servo.omega,
         }
+
+
+def design_model_for(scenario: Scenario, nominal: StateSpaceModel) -> DesignModel:
+    """The design model of a run: the nominal plant with the scenario's healthy servo."""
+    servo = Servo.from_params(ActuatorParams.from_mapping(scenario.actuator))
+    return DesignModel.from_model(nominal, servo=servo)
+
+
+def sensor_std(scenario: Scenario) -> dict[str, float]:
+    """The scenario's sensor-noise standard deviations by sensor name (design weights)."""
+    return dict(zip(SENSOR_FIELDS, scenario.noise_std, strict=True))

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
   Fast DDS defaults for gra-sil processes (set through FASTRTPS_DEFAULT_PROFILES_FILE by
-  gra_common.ros_env.isolated_env, unless the user names a profile file of their own).
+  gra_ros.env.isolated_env, unless the user names a profile file of their own).
 
   Reliable writers announce what they hold with a periodic heartbeat, and readers acknowledge
   on it. Fast DDS's default period is 3 s, so a node that waits at the end of a run until the

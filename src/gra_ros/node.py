@@ -5,7 +5,7 @@ uses).  This base gives it what every node needs and nothing more:
 
 * declared, validated parameters (scenario file, rate, duration, clock mode, pacing);
 * publishers and subscriptions of the data topics it owns, from the contract's wiring table;
-* a :class:`~gra_common.lockstep.StepSync` that hands complete steps to ``on_step``;
+* a :class:`~gra_contract.lockstep.StepSync` that hands complete steps to ``on_step``;
 * the start barrier: a node announces itself on ``/gra/ready`` once every topic it publishes
   has all its subscribers matched, and the plant starts step 0 only when everyone has;
 * ``/diagnostics`` with compute-time percentiles, overruns, lost and repeated steps;
@@ -34,8 +34,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
-from gra_common.cdr import CdrError, RowCodec, parse_header
-from gra_common.contract import (
+from gra_contract.cdr import CdrError, RowCodec, parse_header
+from gra_contract.lockstep import ComputeStats, StepSync
+from gra_contract.scenario import Scenario, load_scenario
+from gra_contract.topics import (
     CONSUMERS,
     DIAGNOSTICS_TOPIC,
     READY_TOPIC,
@@ -43,9 +45,9 @@ from gra_common.contract import (
     consumed_by,
     published_by,
 )
-from gra_common.lockstep import ComputeStats, StepSync
-from gra_common.ros_msgs import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, check_fields
-from gra_common.scenario import Scenario, load_scenario
+from gra_design.bundle import load_models
+from gra_design.statespace import StateSpaceModel
+from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, check_fields
 
 CLOCK_MODES = ("lockstep", "realtime")
 #: Seconds between repeated ready announcements while a node waits for the run to start.
@@ -111,7 +113,7 @@ class GraNode(Node):
         One of the contract's ``NODES``; selects the topics from the wiring table.
     offsets : mapping of str to int
         For each consumed topic key, the offset of the row it contributes to a step (see
-        :class:`~gra_common.lockstep.StepSync`).
+        :class:`~gra_contract.lockstep.StepSync`).
     """
 
     def __init__(self, role: str, offsets: Mapping[str, int]) -> None:
@@ -132,7 +134,7 @@ class GraNode(Node):
             topic: self.create_publisher(Float64MultiArray, topic.name, DATA_QOS)
             for topic in published_by(role)
         }
-        # Rows travel as CDR bytes (gra_common.cdr): no rclpy message objects on the hot path.
+        # Rows travel as CDR bytes (gra_contract.cdr): no rclpy message objects on the hot path.
         self._codecs: dict[tuple[str, ...], RowCodec] = {}
         self._in_codecs: dict[Topic, RowCodec] = {}
         self.subs = {
@@ -164,7 +166,7 @@ class GraNode(Node):
         )
         self.declare_parameter("record", True, param_descriptor("a recorder takes part in the run"))
         self.declare_parameter(
-            "models", "", param_descriptor("the run's models .npz from the bringup ('': build)")
+            "models", "", param_descriptor("the run's models .npz, written by the bringup")
         )
         self.models_file: str = self.get_parameter("models").value
         clock = self.get_parameter("clock").value
@@ -180,6 +182,21 @@ class GraNode(Node):
         return load_scenario(self.get_parameter("scenario").value).with_overrides(
             rate=rate, duration=duration
         )
+
+    def run_models(self) -> tuple[StateSpaceModel, StateSpaceModel]:
+        """The run's nominal and plant models from the ``models`` file.
+
+        Raises
+        ------
+        NodeSetupError
+            If the parameter is empty: only the bringup (``gra-sil run`` or ``gra-sil node``)
+            builds the aircraft, so every node designs on the very same matrices.
+        """
+        if not self.models_file:
+            raise NodeSetupError(
+                "parameter models: empty; start the node through `gra-sil run` or `gra-sil node`, "
+                "which build the run's models file")
+        return load_models(self.models_file, self.scenario)
 
     def _refuse_changes(self, params: list[Parameter]) -> SetParametersResult:
         names = ", ".join(p.name for p in params)

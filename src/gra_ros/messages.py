@@ -1,11 +1,11 @@
 """Float64MultiArray packing, the QoS profiles of every gra-sil topic, and rclpy fast paths.
 
-Every vector of the topic contract (:mod:`gra_common.contract`) travels as a
+Every vector of the topic contract (:mod:`gra_contract.topics`) travels as a
 ``std_msgs/msg/Float64MultiArray`` with exactly one layout dimension: ``label`` holds the
 comma-separated column names (``k,t,...``), ``size`` and ``stride`` their count, and
 ``data_offset`` is 0. A bag or a ``ros2 topic echo`` therefore explains itself. :func:`pack` and
 :func:`unpack` build and read such messages as rclpy objects; the nodes' hot path encodes the
-same wire bytes directly (:mod:`gra_common.cdr`).
+same wire bytes directly (:mod:`gra_contract.cdr`).
 
 QoS profiles are defined once, here:
 
@@ -49,7 +49,7 @@ import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gra_common.contract import (
+from gra_contract.topics import (
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     FAULT_EVENTS_TOPIC,
@@ -145,7 +145,7 @@ class Packer:
     """Packs vectors of one fixed column layout into rclpy messages, reusing the layout object.
 
     For scripts and tools that want message objects (the gra-sil nodes send the same bytes
-    without them, see :class:`gra_common.cdr.RowCodec`). It validates the layout once, at
+    without them, see :class:`gra_contract.cdr.RowCodec`). It validates the layout once, at
     construction, and every message shares its layout object, which must therefore not be
     modified.
     """

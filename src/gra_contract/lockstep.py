@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from gra_common.contract import Topic
+    from gra_contract.topics import Topic
 
 
 @dataclass

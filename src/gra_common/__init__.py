@@ -1,1 +1,0 @@
-"""Shared contract of gra-sil: topic names, vector layouts, units and configuration helpers."""

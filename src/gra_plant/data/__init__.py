@@ -1,1 +1,0 @@
-"""Packaged aircraft configuration data."""
