@@ -2,9 +2,9 @@
 
 A bag of ``--messages`` ``std_msgs/msg/Float64MultiArray`` rows of ``--width`` doubles (with
 self-describing layout labels, as the nodes publish them) is written with
-:class:`gra_bag.bag.BagWriter`.  Then, in the same process and run:
+:class:`gra_bag.BagWriter`.  Then, in the same process and run:
 
-* ``gra_bag.bag.read_bag`` decodes every message into per-topic arrays;
+* ``gra_bag.read_bag`` decodes every message into per-topic arrays;
 * ``mcap_ros2`` (``mcap.reader.make_reader`` with ``mcap_ros2.decoder.DecoderFactory``) decodes
   every message into a message object, whose ``data`` is then read.
 
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from rclpy.serialization import serialize_message
 
-from gra_bag.bag import FLOAT64_MULTIARRAY, BagWriter, read_bag
+from gra_bag import FLOAT64_MULTIARRAY, BagWriter, read_bag
 from gra_ros.messages import Packer
 
 TOPICS = ("/gra/plant/sensors", "/gra/plant/state", "/gra/observer/faults", "/gra/plant/loads")
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     r_proj, r_ref = n_proj / t_proj, n_ref / t_ref
-    print(f"gra_bag.bag.read_bag : {r_proj:12,.0f} msg/s  ({t_proj:.3f} s, best of "
+    print(f"gra_bag.read_bag     : {r_proj:12,.0f} msg/s  ({t_proj:.3f} s, best of "
           f"{args.repeat})")
     print(f"mcap_ros2 decoder       : {r_ref:12,.0f} msg/s  ({t_ref:.3f} s, best of "
           f"{args.repeat})")

@@ -30,6 +30,7 @@ from gra_analysis.metrics import (
     settling_time,
 )
 from gra_analysis.runs import RunError, load_run
+from gra_bag import scenario_metadata
 from gra_contract.topics import (
     COMMAND,
     DEFLECTION,
@@ -150,16 +151,6 @@ def write_npz(path, controller: str, scenario: str = "lip", n: int = N):
     return path, arrays
 
 
-def _flatten(d: dict, prefix: str = "") -> dict[str, str]:
-    out: dict[str, str] = {}
-    for key, val in d.items():
-        if isinstance(val, dict):
-            out.update(_flatten(val, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = str(val)
-    return out
-
-
 def write_bag(path, controller: str, scenario: str = "lip", n: int = N, diagnostics=True,
               chunk_size: int | None = None):
     """The synthetic run as the recorder would write it (messages in step order)."""
@@ -167,14 +158,14 @@ def write_bag(path, controller: str, scenario: str = "lip", n: int = N, diagnost
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    from gra_bag.bag import FLOAT64_MULTIARRAY, BagWriter
+    from gra_bag import FLOAT64_MULTIARRAY, BagWriter
     from gra_ros.messages import Packer
 
     arrays = synthetic_arrays(controller, scenario, n=n)
     packers = {key: Packer(fields) for key, (fields, _) in arrays.items()}
     kwargs = {} if chunk_size is None else {"chunk_size": chunk_size}
     with BagWriter(path, **kwargs) as bag:
-        bag.add_metadata("gra_sil.scenario", _flatten(scenario_dict(scenario, n)))
+        bag.add_metadata("gra_sil.scenario", scenario_metadata(scenario_dict(scenario, n)))
         bag.add_metadata("gra_sil.run", {"controller": controller, "rate_hz": str(RATE),
                                          "n_steps": str(n), "seed": "1"})
         for i in range(n):

@@ -12,19 +12,28 @@ import time
 import numpy as np
 import pytest
 import yaml
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 
-from gra_bag.bag import (
+from gra_bag import (
     FLOAT64_MULTIARRAY,
+    MCAP_MAGIC,
+    SCENARIO_RECORD,
     BagError,
     BagWriter,
+    index_bag,
+    iter_messages,
     message_definition,
+    offered_qos_yaml,
     read_bag,
+    scenario_from_metadata,
+    scenario_metadata,
     type_hash,
 )
-from gra_contract.topics import HEADER
-from gra_ros.messages import DATA_QOS, Packer
+from gra_contract import qos as contract_qos
+from gra_contract.qos import QosError, QosSpec
+from gra_contract.topics import CLOCK_TOPIC, HEADER, READY_TOPIC, TOPICS
+from gra_ros.messages import Packer
 
 CLOCK = "rosgraph_msgs/msg/Clock"
 DT_NS = 5_000_000  # 200 Hz
@@ -101,11 +110,11 @@ def test_metadata_attachments_and_raw_topics(recorded):
     clock = bag.raw["/clock"]
     assert clock.count == max(n for _, _, n in LAYOUT)
     dynamic = clock.decode(401)
-    native = clock.decode(401, backend="rclpy")
+    native = clock.decode(401, deserialize=lambda b: deserialize_message(b, Clock))
     assert dynamic.clock.sec * 10**9 + dynamic.clock.nanosec == 401 * DT_NS
     assert (native.clock.sec, native.clock.nanosec) == (dynamic.clock.sec, dynamic.clock.nanosec)
-    with pytest.raises(BagError, match="nope"):
-        clock.decode(0, backend="nope")
+    with pytest.raises(BagError, match="'nope' is not a function"):
+        clock.decode(0, deserialize="nope")
     with pytest.raises(BagError, match="no field 'zz'"):
         bag["/gra/plant/loads"].column("zz")
     with pytest.raises(BagError, match="/gra/missing"):
@@ -268,7 +277,7 @@ def test_prefixes_of_a_bag_recover_every_complete_chunk(recorded, tmp_path):
 _WRITER_SCRIPT = """
 import sys
 from rclpy.serialization import serialize_message
-from gra_bag.bag import BagWriter
+from gra_bag import BagWriter
 from gra_ros.messages import Packer
 packer = Packer(("k", "t", "x", "y"))
 bag = BagWriter(sys.argv[1])
@@ -354,7 +363,8 @@ def test_writer_validates_its_arguments(tmp_path):
 def test_explicit_qos_and_counts(tmp_path):
     path = tmp_path / "q.mcap"
     with BagWriter(path) as bag:
-        bag.register("/gra/custom", FLOAT64_MULTIARRAY, qos=[DATA_QOS, {"depth": 3}])
+        bag.register("/gra/custom", FLOAT64_MULTIARRAY,
+                     qos=[contract_qos.DATA, QosSpec(history="keep_last", depth=3)])
         for i in range(4):
             bag.write("/gra/custom", "std_msgs/Float64MultiArray",
                       serialize_message(Packer(HEADER).pack([i, i])), i)
@@ -377,3 +387,111 @@ def test_message_definitions_are_expanded_like_rosbag2():
     assert type_hash(FLOAT64_MULTIARRAY).startswith("RIHS01_")
     with pytest.raises(BagError, match="no_such_pkg"):
         message_definition("no_such_pkg/msg/Thing")
+
+
+# The offered_qos_profiles text recorded for every data topic and /clock (rosbag2, version 9).
+DATA_QOS_YAML = (
+    "- history: keep_all\n  depth: 1000\n  reliability: reliable\n  durability: volatile\n"
+    "  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n"
+    "  liveliness: system_default\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
+    "  avoid_ros_namespace_conventions: false\n"
+)
+
+
+def test_recorded_qos_is_the_contracts(tmp_path):
+    path = tmp_path / "qos.mcap"
+    topics = [t.name for t in TOPICS] + [CLOCK_TOPIC, READY_TOPIC, "/elsewhere"]
+    with BagWriter(path) as bag:
+        for i, topic in enumerate(topics):
+            bag.write(topic, FLOAT64_MULTIARRAY, serialize_message(Packer(HEADER).pack([i, i])), i)
+    meta = read_bag(path).rosbag2_metadata()
+    recorded = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+                for t in meta["topics_with_message_count"]}
+    assert recorded == {t: offered_qos_yaml(t) for t in topics}
+    assert recorded[CLOCK_TOPIC] == recorded[TOPICS[0].name] == DATA_QOS_YAML
+    latched = yaml.safe_load(recorded[READY_TOPIC])[0]
+    assert (latched["depth"], latched["durability"]) == (1, "transient_local")
+    other = yaml.safe_load(recorded["/elsewhere"])[0]  # rosbag2's own default offer
+    assert (other["history"], other["depth"], other["liveliness"]) == ("keep_last", 10,
+                                                                        "automatic")
+
+
+def test_qos_specs_and_arguments_are_checked(tmp_path):
+    with pytest.raises(QosError, match="history 'keep_some'"):
+        QosSpec(history="keep_some", depth=1)
+    with pytest.raises(QosError, match="depth 0 must be >= 1 under keep_last"):
+        QosSpec(history="keep_last", depth=0)
+    with BagWriter(tmp_path / "q.mcap") as bag:
+        with pytest.raises(BagError, match="QosSpec profiles .* got dict"):
+            bag.register("/gra/x", FLOAT64_MULTIARRAY, qos={"depth": 3})
+        assert bag.counts == {}
+
+
+_NO_ROS_SCRIPT = """
+import sys
+from gra_bag import BagWriter, read_bag, index_bag
+row = bytes.fromhex(sys.argv[2])
+with BagWriter(sys.argv[1]) as bag:
+    bag.write("/gra/plant/loads", "std_msgs/msg/Float64MultiArray", row, 0)
+assert read_bag(sys.argv[1])["/gra/plant/loads"].fields == ("k", "t")
+assert index_bag(sys.argv[1]).counts == {"/gra/plant/loads": 1}
+assert not any(m.split(".")[0] == "rclpy" for m in sys.modules), "rclpy was imported"
+"""
+
+
+def test_the_bag_layer_needs_no_rclpy(tmp_path):
+    row = serialize_message(Packer(HEADER).pack([0.0, 0.0]))
+    proc = subprocess.run([sys.executable, "-c", _NO_ROS_SCRIPT, str(tmp_path / "n.mcap"),
+                           row.hex()], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_index_and_raw_messages_in_file_order(recorded, tmp_path):
+    path, truth, _ = recorded
+    index = index_bag(path)
+    assert not index.truncated and index.first_ns == 0
+    assert index.types["/clock"] == CLOCK
+    assert index.counts == {"/clock": 1500, **{t: len(v) for t, (_, v) in truth.items()}}
+    wanted = ("/gra/plant/loads", "/gra/controller/command")
+    got = list(iter_messages(path, wanted))
+    # Written step by step: command's single message comes right after the first loads row.
+    assert [t for t, _, _ in got[:3]] == ["/gra/plant/loads", "/gra/controller/command",
+                                          "/gra/plant/loads"]
+    loads = [(ns, data) for t, ns, data in got if t == "/gra/plant/loads"]
+    fields, values = truth["/gra/plant/loads"]
+    assert [ns for ns, _ in loads] == [k * DT_NS for k in range(len(values))]
+    # The payload as written (its alignment padding is left uninitialised by rclpy: skip it).
+    assert np.frombuffer(loads[7][1][-8 * len(fields):], dtype="<f8").tolist() == \
+        values[7].tolist()
+    # A cut file: the raw messages are exactly what the bulk reader recovers.
+    blob = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(blob[: len(blob) // 2])
+    cut_index = index_bag(cut)
+    assert cut_index.truncated
+    sensors = read_bag(cut)["/gra/plant/sensors"]
+    raw = [data for _, _, data in iter_messages(cut, ["/gra/plant/sensors"])]
+    assert len(raw) == sensors.count == cut_index.counts["/gra/plant/sensors"] > 0
+    last = np.frombuffer(raw[-1][-8 * sensors.data.shape[1]:], dtype="<f8")
+    np.testing.assert_array_equal(last, sensors.data[-1])
+    assert MCAP_MAGIC == blob[:8] == blob[-8:]
+
+
+def test_scenario_metadata_comes_back_exactly(tmp_path):
+    scenario = {"name": "lip", "seed": 1, "description": "1", "perturb": {}, "rate": 200.0,
+                "faults": [{"surface": "roa", "kind": "lip", "value": 0.0872}],
+                "plant_config": None, "noise_std": {"z": 0.01}}
+    path = tmp_path / "s.mcap"
+    with BagWriter(path) as bag:
+        bag.add_metadata(SCENARIO_RECORD, scenario_metadata(scenario))
+        bag.write("/gra/x", FLOAT64_MULTIARRAY, serialize_message(Packer(HEADER).pack([0, 0])), 0)
+    back = scenario_from_metadata(read_bag(path).metadata[SCENARIO_RECORD])
+    assert back == scenario and isinstance(back["description"], str)
+    # Bags written before the JSON form: a flattened map of str() values.
+    legacy = {"name": "lip", "gust.w0": "12.845", "faults": "[{'surface': 'roa'}]"}
+    assert scenario_from_metadata(legacy) == {"name": "lip", "gust": {"w0": 12.845},
+                                              "faults": [{"surface": "roa"}]}
+    with pytest.raises(BagError, match="not valid JSON"):
+        scenario_from_metadata({"json": "{nope"})
+    with pytest.raises(BagError, match="holds a list"):
+        scenario_from_metadata({"json": "[1]"})

@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 import time
+from contextlib import ExitStack
 
 import numpy as np
 import pytest
@@ -32,18 +33,17 @@ STEPS = 200  # 1 s at 200 Hz
 
 
 class Listener:
-    """Subscribers in this process, on a private rclpy context of one domain."""
+    """Subscribers in this process: a participant of the shared client kind on one domain."""
 
     def __init__(self, domain: int, topics, *, dummy_publishers=(), ready: bool = False):
-        import rclpy
         from std_msgs.msg import Float64MultiArray, String
 
+        from gra_ros.client import ros_client
         from gra_ros.messages import DATA_QOS, LATCHED_QOS
 
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("test_listener", context=self.context)
+        self._stack = ExitStack()
+        self.client = self._stack.enter_context(ros_client(domain, "test_listener"))
+        self.node = self.client.node
         self.rows: dict[str, list[tuple[float, np.ndarray]]] = {t: [] for t in topics}
         self.ready: list[str] = []
         self.subs = [
@@ -55,10 +55,6 @@ class Listener:
         if ready:
             self.node.create_subscription(String, "/gra/ready",
                                           lambda m: self.ready.append(m.data), LATCHED_QOS)
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
 
     def _store(self, topic):
         def cb(msg):
@@ -66,14 +62,10 @@ class Listener:
         return cb
 
     def spin_until(self, done, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not done() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-        return done()
+        return self.client.spin_until(done, timeout)
 
     def close(self):
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+        self._stack.close()
 
 
 @pytest.fixture

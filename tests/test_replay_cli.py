@@ -71,7 +71,7 @@ def test_other_unreadable_inputs(tmp_path, capsys, kind):
         from rclpy.serialization import serialize_message
         from rosgraph_msgs.msg import Clock
 
-        from gra_bag.bag import BagWriter
+        from gra_bag import BagWriter
 
         with BagWriter(path) as bag:
             bag.write("/clock", "rosgraph_msgs/msg/Clock", serialize_message(Clock()), 0)

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from gra_contract.topics import FAULT_EVENTS_TOPIC, HEADER, LOADS, READY_TOPIC, SENSORS, TOPICS
+from gra_ros.env import pick_domain_id
 from gra_ros.messages import (
-    CLOCK_QOS,
     DATA_QOS,
     DIAGNOSTICS_QOS,
     EVENTS_QOS,
@@ -110,8 +111,7 @@ def test_lockstep_topics_never_drop_samples():
 
 
 def test_auxiliary_profiles():
-    assert qos_for_topic("/clock") is CLOCK_QOS
-    assert CLOCK_QOS.reliability == ReliabilityPolicy.RELIABLE
+    assert qos_for_topic("/clock") is DATA_QOS  # every tick recorded, like a data row
     assert qos_for_topic("/diagnostics") is DIAGNOSTICS_QOS
     assert DIAGNOSTICS_QOS.history == HistoryPolicy.KEEP_LAST
     assert qos_for_topic(FAULT_EVENTS_TOPIC) is EVENTS_QOS
@@ -124,4 +124,17 @@ def test_auxiliary_profiles():
 
 
 def test_fast_node_options_disable_parameter_services_and_rosout():
-    assert FAST_NODE_KWARGS == {"start_parameter_services": False, "enable_rosout": False}
+    """A node made with the options really has no parameter services and no /rosout writer."""
+    lease = pick_domain_id()
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(lease))
+    try:
+        fast = rclpy.create_node("fast_probe", context=context, **FAST_NODE_KWARGS)
+        plain = rclpy.create_node("plain_probe", context=context)
+        fast_services = {s.srv_name for s in fast.services}
+        assert not any("parameter" in name for name in fast_services), fast_services
+        assert any("parameter" in s.srv_name for s in plain.services)  # the default has them
+        assert fast.count_publishers("/rosout") == 1  # the plain node's writer, not fast's
+    finally:
+        rclpy.try_shutdown(context=context)
+        lease.release()

@@ -12,30 +12,34 @@ possible, still in order.  Before the first message every publisher must be matc
 volatile topic go nowhere).  After the last one the player waits until every reliable
 subscriber has acknowledged everything.
 
-The player joins an isolated domain (:func:`gra_ros.env.isolated_env`): the given id,
+The player joins an isolated domain through :func:`gra_ros.client.ros_client`: the given id,
 else ``$ROS_DOMAIN_ID``, else a free leased one, which it prints so other processes can join.
 
-Only :func:`play` imports rclpy; reading the bag (:func:`scan_bag`, :func:`iter_messages`) and
-the timing (:class:`Pacer`) are plain Python.
+Only :func:`play` imports rclpy.  The bag is read by the bag layer's one reader
+(:func:`gra_bag.index_bag` for :func:`scan_bag`, :func:`gra_bag.iter_messages` for the payloads,
+every complete chunk of a truncated file included); the timing (:class:`Pacer`) is plain Python.
 """
 
 from __future__ import annotations
 
 import importlib
 import math
-import os
-import struct
-import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gra_bag import BagError, BagIndex, index_bag, iter_messages, normalise_type
+from gra_contract.qos import QosSpec
 from gra_contract.topics import NAMESPACE
 
-_MCAP_MAGIC = b"\x89MCAP0\r\n"
+__all__ = ["BagIndex", "Pacer", "PlayError", "PlayOptions", "PlayResult", "iter_messages",
+           "play", "scan_bag", "select_topics"]
+
 _PUBLISH_RETRY_S = 30.0  # give up on a publisher that stays blocked this long
+#: Topics outside the contract and outside ``/gra``: a plain reliable queue.
+_OTHER_QOS = QosSpec(history="keep_last", depth=100)
 
 
 class PlayError(ValueError):
@@ -72,16 +76,6 @@ class PlayOptions:
 
 
 @dataclass
-class BagIndex:
-    """Channels of a bag (topic -> message type), message counts and the first log time."""
-
-    types: dict[str, str]
-    counts: dict[str, int]
-    first_ns: int | None
-    truncated: bool
-
-
-@dataclass
 class PlayResult:
     """What was published."""
 
@@ -110,22 +104,6 @@ class PlayResult:
 # ---------------------------------------------------------------------------------------------
 
 
-def _records(path: Path) -> Iterator[Any]:
-    """MCAP records in file order; stops quietly at the damaged end of a truncated file."""
-    from mcap.exceptions import McapError
-    from mcap.stream_reader import StreamReader
-
-    with open(path, "rb") as fh:
-        if fh.read(len(_MCAP_MAGIC)) != _MCAP_MAGIC:
-            raise PlayError(f"{path}: not an MCAP file (no MCAP magic)")
-        fh.seek(0)
-        reader = StreamReader(fh, validate_crcs=False)
-        try:
-            yield from reader.records
-        except (McapError, EOFError, ValueError, OSError, MemoryError, struct.error):
-            return
-
-
 def scan_bag(path: str | Path) -> BagIndex:
     """One pass over the bag: channel types, per-topic counts, first log time, truncation.
 
@@ -134,47 +112,10 @@ def scan_bag(path: str | Path) -> BagIndex:
     PlayError
         If the file is missing or not MCAP.
     """
-    from mcap.records import Channel, Footer, Message, Schema
-
-    p = Path(path)
-    if not p.is_file():
-        raise PlayError(f"bag {p} does not exist")
-    schemas: dict[int, str] = {}
-    channels: dict[int, str] = {}
-    types: dict[str, str] = {}
-    counts: dict[str, int] = {}
-    first: int | None = None
-    footer = False
-    for rec in _records(p):
-        if isinstance(rec, Schema):
-            schemas[rec.id] = rec.name
-        elif isinstance(rec, Channel):
-            channels[rec.id] = rec.topic
-            types[rec.topic] = schemas.get(rec.schema_id, "")
-            counts.setdefault(rec.topic, 0)
-        elif isinstance(rec, Message):
-            topic = channels.get(rec.channel_id)
-            if topic is not None:
-                counts[topic] += 1
-                first = rec.log_time if first is None else min(first, rec.log_time)
-        elif isinstance(rec, Footer):
-            footer = True
-    return BagIndex(types, counts, first, truncated=not footer)
-
-
-def iter_messages(path: str | Path, topics: Sequence[str]) -> Iterator[tuple[str, int, bytes]]:
-    """``(topic, log_time_ns, cdr_payload)`` of the given topics, in file (recorded) order."""
-    from mcap.records import Channel, Message
-
-    wanted = set(topics)
-    channels: dict[int, str] = {}
-    for rec in _records(Path(path)):
-        if isinstance(rec, Channel):
-            channels[rec.id] = rec.topic
-        elif isinstance(rec, Message):
-            topic = channels.get(rec.channel_id)
-            if topic in wanted:
-                yield topic, rec.log_time, bytes(rec.data)
+    try:
+        return index_bag(path)
+    except BagError as exc:
+        raise PlayError(str(exc)) from None
 
 
 class Pacer:
@@ -230,31 +171,24 @@ def select_topics(index: BagIndex, topics: Sequence[str]) -> list[str]:
 
 
 def _message_class(msgtype: str) -> Any:
-    parts = msgtype.strip("/").split("/")
-    if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3 or parts[1] != "msg":
-        raise PlayError(f"recorded type {msgtype!r} is not of the form pkg/msg/Type")
     try:
-        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+        pkg, name = normalise_type(msgtype)
+    except BagError:
+        raise PlayError(f"recorded type {msgtype!r} is not of the form pkg/msg/Type") from None
+    try:
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
     except (ImportError, AttributeError):
         raise PlayError(f"message type {msgtype} is not installed here") from None
 
 
 def _qos(topic: str) -> Any:
-    from rclpy.qos import QoSProfile
+    from gra_ros.messages import DATA_QOS, PackError, qos_for_topic, qos_profile
 
-    from gra_ros.messages import DATA_QOS, PackError, qos_for_topic
-
-    if topic.startswith(NAMESPACE + "/"):
-        try:
-            return qos_for_topic(topic)
-        except PackError:
-            return DATA_QOS
     try:
         return qos_for_topic(topic)
     except PackError:
-        return QoSProfile(depth=100)
+        # A /gra topic the contract does not know (another version's) is still a data stream.
+        return DATA_QOS if topic.startswith(NAMESPACE + "/") else qos_profile(_OTHER_QOS)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -286,10 +220,12 @@ def play(opts: PlayOptions) -> PlayResult:
     Raises
     ------
     PlayError
-        On an unreadable bag, an unknown topic or type, subscribers that do not appear within
-        ``wait_timeout`` or acknowledgements that do not arrive within ``ack_timeout``.
+        On an unreadable bag, an unknown topic or type, an invalid domain id, subscribers that
+        do not appear within ``wait_timeout`` or acknowledgements that do not arrive within
+        ``ack_timeout``.
     """
-    from gra_ros.env import DomainError, isolated_env
+    from gra_ros.client import ros_client
+    from gra_ros.env import DomainError
 
     path = Path(opts.bag)
     index = scan_bag(path)
@@ -298,34 +234,30 @@ def play(opts: PlayOptions) -> PlayResult:
         raise PlayError(f"{path.name}: no messages to play")
     classes = {t: _message_class(index.types[t]) for t in topics}
     try:
-        env = isolated_env(opts.domain_id)
+        with ros_client(opts.domain_id, "gra_player") as ros:
+            result = PlayResult(bag=path, domain_id=ros.domain_id, truncated=index.truncated)
+            pubs = {t: ros.node.create_publisher(classes[t], t, _qos(t)) for t in topics}
+            if opts.progress:
+                print(f"gra-sil play: {path.name} on ROS_DOMAIN_ID={ros.domain_id}: waiting for "
+                      f"{opts.wait_for} subscriber(s) on each of {len(pubs)} topics", flush=True)
+            _wait_for_subscribers(pubs, opts.wait_for, opts.wait_timeout)
+            _send(opts, index, pubs, result)
+            _wait_for_acks(pubs, opts.ack_timeout)
     except DomainError as exc:
         raise PlayError(str(exc)) from None
-    os.environ.update(env)
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    domain = int(env["ROS_DOMAIN_ID"])
+    return result
 
-    import rclpy
-    from rclpy.duration import Duration
 
-    from gra_ros.messages import FAST_NODE_KWARGS
-
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node("gra_player", context=context, **FAST_NODE_KWARGS)
-    result = PlayResult(bag=path, domain_id=domain, truncated=index.truncated)
+def _send(opts: PlayOptions, index: BagIndex, pubs: dict[str, Any], result: PlayResult) -> None:
+    """Publish the chosen topics' messages from ``opts.start`` on, paced, counting them."""
+    result.published = dict.fromkeys(pubs, 0)
+    first_ns = index.first_ns or 0
+    start_ns = first_ns + int(round(opts.start * 1e9))
+    pacer = Pacer(opts.rate)
+    wall0 = None
+    last_note = time.monotonic()
     try:
-        pubs = {t: node.create_publisher(classes[t], t, _qos(t)) for t in topics}
-        if opts.progress:
-            print(f"gra-sil play: {path.name} on ROS_DOMAIN_ID={domain}: waiting for "
-                  f"{opts.wait_for} subscriber(s) on each of {len(pubs)} topics", flush=True)
-        _wait_for_subscribers(pubs, opts.wait_for, opts.wait_timeout)
-        result.published = dict.fromkeys(topics, 0)
-        start_ns = (index.first_ns or 0) + int(round(opts.start * 1e9))
-        pacer = Pacer(opts.rate)
-        wall0 = None
-        last_note = time.monotonic()
-        for topic, log_ns, data in iter_messages(path, topics):
+        for topic, log_ns, data in iter_messages(opts.bag, tuple(pubs)):
             if log_ns < start_ns:
                 continue
             offset = pacer.offset(log_ns)
@@ -338,19 +270,21 @@ def play(opts: PlayOptions) -> PlayResult:
             result.published[topic] += 1
             if opts.progress and time.monotonic() - last_note > 1.0:
                 last_note = time.monotonic()
-                print(f"gra-sil play: t = {(pacer.last_ns - (index.first_ns or 0)) * 1e-9:.3f} "
-                      f"s, {result.total:,} messages", flush=True)
-        result.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
-        result.sim_span = pacer.span
-        unacked = [t for t, p in pubs.items()
-                   if not p.wait_for_all_acked(Duration(seconds=opts.ack_timeout))]
-        if unacked:
-            raise PlayError(f"subscribers did not acknowledge everything within "
-                            f"{opts.ack_timeout:g} s on {', '.join(unacked)}")
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return result
+                print(f"gra-sil play: t = {(pacer.last_ns - first_ns) * 1e-9:.3f} s, "
+                      f"{result.total:,} messages", flush=True)
+    except BagError as exc:
+        raise PlayError(str(exc)) from None
+    result.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
+    result.sim_span = pacer.span
+
+
+def _wait_for_acks(pubs: dict[str, Any], timeout: float) -> None:
+    from rclpy.duration import Duration
+
+    unacked = [t for t, p in pubs.items() if not p.wait_for_all_acked(Duration(seconds=timeout))]
+    if unacked:
+        raise PlayError(f"subscribers did not acknowledge everything within "
+                        f"{timeout:g} s on {', '.join(unacked)}")
 
 
 def _wait_for_subscribers(pubs: dict[str, Any], wanted: int, timeout: float) -> None:
@@ -369,14 +303,3 @@ def _wait_for_subscribers(pubs: dict[str, Any], wanted: int, timeout: float) -> 
                 "listeners on the same ROS_DOMAIN_ID, choose --topics, or pass --wait-for 0"
             )
         time.sleep(0.01)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m gra_analysis.play BAG ...`` (the same as ``gra-sil play``)."""
-    from gra_analysis.cli import main as cli_main
-
-    return cli_main(["play", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

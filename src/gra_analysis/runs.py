@@ -7,17 +7,17 @@ health reports and, for a bag cut short, how much of it was recovered.
 
 Two sources are understood:
 
-* MCAP bags written by the recorder (read with :func:`gra_bag.bag.read_bag`, which needs no
-  ROS): the scenario comes from the ``gra_sil.scenario`` metadata record (a flattened mapping of
-  strings), the controller from ``gra_sil.run``, the model units from the ``plant_model.npz``
-  attachment, fault requests from ``/gra/faults/events`` and node health from ``/diagnostics``;
+* MCAP bags written by the recorder (read with :func:`gra_bag.read_bag`, which needs no
+  ROS): the scenario comes from the ``gra_sil.scenario`` metadata record (JSON, see
+  :mod:`gra_bag.runinfo`), the controller from ``gra_sil.run``, the model units from the
+  ``plant_model.npz`` attachment, fault requests from ``/gra/faults/events`` and node health
+  from ``/diagnostics``;
 * ``.npz`` files of :meth:`gra_sil.loop.RunResult.save`: one array per topic key, its column
   names under ``<key>:fields``, the scenario as JSON and the controller name.
 """
 
 from __future__ import annotations
 
-import ast
 import io
 import json
 import math
@@ -29,6 +29,16 @@ from typing import Any
 
 import numpy as np
 
+from gra_bag import (
+    MCAP_MAGIC,
+    RUN_RECORD,
+    SCENARIO_RECORD,
+    BagError,
+    is_mcap,
+    read_bag,
+    scenario_from_metadata,
+)
+from gra_contract.diagnostics import diagnostic_values
 from gra_contract.topics import (
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
@@ -41,7 +51,6 @@ from gra_contract.topics import (
     TOPICS,
 )
 
-_MCAP_MAGIC = b"\x89MCAP0\r\n"
 _ZIP_MAGIC = b"PK\x03\x04"
 _KIND_NAMES: dict[int, str] = {code: name for name, code in FAULT_KINDS.items()}
 #: Topics every analysis needs (loads, manoeuvre, surfaces); the others are optional.
@@ -234,8 +243,8 @@ def load_run(path: str | Path, require: Sequence[str] = REQUIRED_KEYS) -> Run:
     if not p.is_file():
         raise RunError(f"{p}: no such file")
     with open(p, "rb") as fh:
-        head = fh.read(len(_MCAP_MAGIC))
-    if head.startswith(_MCAP_MAGIC):
+        head = fh.read(len(MCAP_MAGIC))
+    if is_mcap(head):
         run = _load_mcap(p)
     elif head.startswith(_ZIP_MAGIC):
         run = _load_npz(p)
@@ -264,10 +273,9 @@ def _signal(key: str, fields: Sequence[str], data: np.ndarray) -> Signal:
 
 
 def _load_mcap(path: Path) -> Run:
-    from gra_bag.bag import BagError, read_bag
-
     try:
         bag = read_bag(path)
+        scenario = scenario_from_metadata(bag.metadata.get(SCENARIO_RECORD, {}))
     except BagError as exc:
         raise RunError(str(exc)) from None
     prefix = NAMESPACE + "/"
@@ -283,8 +291,7 @@ def _load_mcap(path: Path) -> Run:
         topics[key] = _signal(key, arr.fields, arr.data)
     if not topics:
         raise RunError(f"{path.name}: every /gra topic is empty ({', '.join(empty)})")
-    scenario = _unflatten(bag.metadata.get("gra_sil.scenario", {}))
-    run_meta = dict(bag.metadata.get("gra_sil.run", {}))
+    run_meta = dict(bag.metadata.get(RUN_RECORD, {}))
     controller = run_meta.get("controller") or _guess_controller(path)
     events = tuple(_decode_events(bag))
     diagnostics = _final_diagnostics(bag)
@@ -380,31 +387,6 @@ def _dt(scenario: Mapping[str, Any], run_meta: Mapping[str, str], topics: Mappin
     raise RunError("cannot tell the step of the run: no rate recorded and fewer than two rows")
 
 
-def _literal(text: str) -> Any:
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError, MemoryError, RecursionError):
-        return text
-
-
-def _unflatten(flat: Mapping[str, str]) -> dict[str, Any]:
-    """Inverse of the recorder's flattening: ``{'gust.w0': '12.8'}`` -> ``{'gust': {'w0': 12.8}}``.
-
-    Values are parsed as Python literals where they are (numbers, lists of dicts, booleans).
-    """
-    out: dict[str, Any] = {}
-    for key, text in flat.items():
-        node = out
-        parts = key.split(".")
-        for part in parts[:-1]:
-            nxt = node.get(part)
-            if not isinstance(nxt, dict):
-                nxt = node[part] = {}
-            node = nxt
-        node[parts[-1]] = _literal(text)
-    return out
-
-
 def _decode_events(bag: Any) -> Iterable[dict[str, Any]]:
     raw = bag.raw.get(FAULT_EVENTS_TOPIC)
     if raw is None or raw.count == 0:
@@ -425,9 +407,7 @@ def _final_diagnostics(bag: Any) -> dict[str, dict[str, str]]:
     last: dict[str, dict[str, str]] = {}
     for msg in raw.decode():
         for status in getattr(msg, "status", []):
-            values = {kv.key: kv.value for kv in status.values}
-            values["level"] = str(int.from_bytes(status.level, "little")
-                                  if isinstance(status.level, bytes) else status.level)
+            values = diagnostic_values(status)
             values["message"] = status.message
             previous = last.get(status.name)
             if previous is not None and previous.get("final") == "true" \

@@ -17,7 +17,7 @@ from std_msgs.msg import String
 
 from gra_contract.topics import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
 from gra_plant.runtime import PlantRuntime
-from gra_ros.messages import CLOCK_QOS, LATCHED_QOS
+from gra_ros.messages import DATA_QOS, LATCHED_QOS
 from gra_ros.node import GraNode, run_node, sim_stamp
 
 
@@ -28,7 +28,7 @@ class PlantNode(GraNode):
         plant = self.run_models()[1]
         self.runtime = PlantRuntime(self.scenario, plant)
         self.state_fields = STATE.columns(self.runtime.model.state_names)
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS)
         self.required = {n for n in NODES if n != "plant"}
         if self.record:
             self.required.add("recorder")

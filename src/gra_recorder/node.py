@@ -28,7 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from gra_bag.bag import BagWriter
+from gra_bag import FLOAT64_MULTIARRAY, RUN_RECORD, SCENARIO_RECORD, BagWriter, scenario_metadata
 from gra_contract.cdr import row_time
 from gra_contract.scenario import load_scenario
 from gra_contract.topics import (
@@ -39,10 +39,8 @@ from gra_contract.topics import (
 )
 from gra_contract.version import software_version
 from gra_design.bundle import load_models
-from gra_ros.messages import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
+from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
 from gra_ros.node import ReadyAnnouncer
-
-FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
 
 
 class RecorderNode(Node):
@@ -72,7 +70,7 @@ class RecorderNode(Node):
                                         DATA_QOS, True)
             for topic in PUBLISHER
         }
-        self._subscribe(Clock, "rosgraph_msgs/msg/Clock", CLOCK_TOPIC, CLOCK_QOS, False)
+        self._subscribe(Clock, "rosgraph_msgs/msg/Clock", CLOCK_TOPIC, DATA_QOS, False)
         self._subscribe(DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray",
                         DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS, False)
         self._subscribe(FaultEvent, "gra_interfaces/msg/FaultEvent", FAULT_EVENTS_TOPIC,
@@ -84,8 +82,8 @@ class RecorderNode(Node):
             raise ValueError("parameter models: empty; the recorder attaches the run's models "
                              "file, which `gra-sil run` writes")
         nominal, plant = load_models(models_file, scenario)
-        self.writer.add_metadata("gra_sil.scenario", _flatten(scenario.to_dict()))
-        self.writer.add_metadata("gra_sil.run", {
+        self.writer.add_metadata(SCENARIO_RECORD, scenario_metadata(scenario.to_dict()))
+        self.writer.add_metadata(RUN_RECORD, {
             "controller": self.get_parameter("mode").value,
             "clock": self.get_parameter("clock").value,
             "speed": str(self.get_parameter("speed").value),
@@ -124,18 +122,6 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         self.writer.close()
-
-
-def _flatten(d: dict, prefix: str = "") -> dict[str, str]:
-    """MCAP metadata is a string-to-string map: flatten nested scenario data."""
-    out: dict[str, str] = {}
-    for key, val in d.items():
-        name = f"{prefix}{key}"
-        if isinstance(val, dict):
-            out.update(_flatten(val, f"{name}."))
-        else:
-            out[name] = str(val)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:

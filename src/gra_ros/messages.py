@@ -7,21 +7,10 @@ comma-separated column names (``k,t,...``), ``size`` and ``stride`` their count,
 :func:`unpack` build and read such messages as rclpy objects; the nodes' hot path encodes the
 same wire bytes directly (:mod:`gra_contract.cdr`).
 
-QoS profiles are defined once, here:
-
-* :data:`DATA_QOS` for the data topics: reliable, **keep-all**, volatile. In lockstep no step
-  may be lost; with keep-last a slow subscriber (the recorder) would silently lose the oldest
-  unacknowledged samples once ``depth`` of them queue up, while keep-all makes the publisher wait
-  for acknowledgements instead (back-pressure), and if the middleware's resource limits are ever
-  exhausted ``publish`` fails loudly rather than dropping data.
-* :data:`CLOCK_QOS` for ``/clock``: reliable, keep-all, volatile, so the recorder sees every tick;
-  rclpy's own time source subscribes best-effort with depth 1, which a reliable writer serves.
-* :data:`DIAGNOSTICS_QOS` for ``/diagnostics``: reliable, keep-last 100, volatile (the
-  ``diagnostic_updater`` convention is reliable keep-last; a lost report is not a lost step).
-* :data:`EVENTS_QOS` for ``/gra/faults/events``: reliable, keep-last 1000, transient-local, so a
-  recorder that joins late still receives every earlier fault request.
-* :data:`LATCHED_QOS` for static information published once: reliable, keep-last 1,
-  transient-local.
+QoS: :data:`DATA_QOS` (data topics and ``/clock``), :data:`DIAGNOSTICS_QOS`,
+:data:`EVENTS_QOS` and :data:`LATCHED_QOS` are the rclpy forms of the specs of
+:mod:`gra_contract.qos`, where each profile and the reasons for it are defined once;
+:func:`qos_for_topic` gives the profile of a topic of the run.
 
 Fast paths measured on this bench (DESIGN.md, appendix):
 
@@ -33,7 +22,7 @@ Fast paths measured on this bench (DESIGN.md, appendix):
 * wait for a service response with :func:`call_service` (a ``spin_once`` loop, ~0.3 ms) rather
   than ``spin_until_future_complete`` (7-11 ms).
 
-rclpy and std_msgs are imported at module level: this module is for nodes and bag code only.
+rclpy and std_msgs are imported at module level: this module is for nodes and ROS tools only.
 """
 
 from __future__ import annotations
@@ -46,61 +35,51 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gra_contract.topics import (
-    CLOCK_TOPIC,
-    DIAGNOSTICS_TOPIC,
-    FAULT_EVENTS_TOPIC,
-    HEADER,
-    READY_TOPIC,
-    TOPICS,
-)
+from gra_contract import qos as contract_qos
+from gra_contract.qos import QosSpec
+from gra_contract.topics import HEADER
 
 #: Keyword arguments for ``rclpy.node.Node`` that make nodes lighter and faster.
 FAST_NODE_KWARGS: dict[str, bool] = {"start_parameter_services": False, "enable_rosout": False}
 
-DATA_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
-    depth=1000,  # ignored under keep-all; kept so tools printing depth show a sane value
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-DIAGNOSTICS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-EVENTS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
 
-_TOPIC_QOS: dict[str, QoSProfile] = {t.name: DATA_QOS for t in TOPICS}
-_TOPIC_QOS.update(
-    {
-        CLOCK_TOPIC: CLOCK_QOS,
-        DIAGNOSTICS_TOPIC: DIAGNOSTICS_QOS,
-        FAULT_EVENTS_TOPIC: EVENTS_QOS,
-        READY_TOPIC: LATCHED_QOS,
-    }
-)
+@functools.cache
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    """The rclpy profile of a :class:`gra_contract.qos.QosSpec`.
+
+    Equal specs give the same (shared, hence not to be modified) profile object.
+    """
+    return QoSProfile(
+        history=HistoryPolicy[spec.history.upper()],
+        depth=spec.depth,
+        reliability=ReliabilityPolicy[spec.reliability.upper()],
+        durability=DurabilityPolicy[spec.durability.upper()],
+        liveliness=LivelinessPolicy[spec.liveliness.upper()],
+        deadline=Duration(nanoseconds=spec.deadline_ns),
+        lifespan=Duration(nanoseconds=spec.lifespan_ns),
+        liveliness_lease_duration=Duration(nanoseconds=spec.liveliness_lease_ns),
+        avoid_ros_namespace_conventions=spec.avoid_ros_namespace_conventions,
+    )
+
+
+DATA_QOS = qos_profile(contract_qos.DATA)
+DIAGNOSTICS_QOS = qos_profile(contract_qos.DIAGNOSTICS)
+EVENTS_QOS = qos_profile(contract_qos.EVENTS)
+LATCHED_QOS = qos_profile(contract_qos.LATCHED)
+
+_TOPIC_QOS: dict[str, QoSProfile] = {
+    topic: qos_profile(spec) for topic, spec in contract_qos.TOPIC_QOS.items()
+}
 
 
 class PackError(ValueError):
