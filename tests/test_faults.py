@@ -56,6 +56,8 @@ def test_default_params_are_the_papers_limits():
         ({"max_rate": -1.0}, "max_rate"),
         ({"max_deflection": math.nan}, "max_deflection"),
         ({"max_rate": "80 furlongs"}, "max_rate"),
+        ({"max_rate": "80deg"}, "max_rate: '80deg' is an angle; expected an angular rate"),
+        ({"bandwidth_hz": "8 rad/s"}, "bandwidth_hz: '8 rad/s' is an angular rate"),
     ],
 )
 def test_bad_params_refused(kwargs, needle):
@@ -65,8 +67,18 @@ def test_bad_params_refused(kwargs, needle):
 
 def test_params_from_mapping_names_unknown_keys():
     assert ActuatorParams.from_mapping({"bandwidth_hz": 6}).bandwidth_hz == 6.0
-    with pytest.raises(ActuatorError, match="bandwith"):
+    assert ActuatorParams.from_mapping({"max_deflection": "25deg"}).max_deflection == deg(25)
+    with pytest.raises(ActuatorError, match=r"^actuator\.bandwith: unknown key \(known: "):
         ActuatorParams.from_mapping({"bandwith": 6})
+    with pytest.raises(ActuatorError, match=r"^actuator\.max_rate: must be > 0 rad/s"):
+        ActuatorParams.from_mapping({"max_rate": "-1 deg/s"})
+
+
+def test_fault_spec_takes_units_of_its_kind():
+    assert FaultSpec("roa", "lip", value="5deg", start_time="300ms").value == deg(5)
+    assert FaultSpec("roa", "loe", value="50%").value == 0.5
+    ofc = FaultSpec("roa", "ofc_solid", amplitude="2deg", frequency="7Hz")
+    assert (ofc.amplitude, ofc.frequency) == (deg(2), 7.0)
 
 
 # -- healthy servo ------------------------------------------------------------------------------
@@ -246,6 +258,13 @@ def test_liquid_ofc_adds_the_oscillation_to_the_servo_output():
          "frequency"),
         ({"surface": "roa", "kind": "lip", "start_time": -1.0}, "start_time"),
         ({"surface": "re", "kind": "lip", "value": "5 parsec"}, "value"),
+        ({"surface": "roa", "kind": "lip", "start_time": "5deg"},
+         "start_time: '5deg' is an angle; expected a time (s, ms)"),
+        ({"surface": "roa", "kind": "lip", "value": "300ms"},
+         "value: '300ms' is a time; expected an angle (rad, deg)"),
+        ({"surface": "roa", "kind": "loe", "value": "5deg"}, "value: '5deg' is an angle"),
+        ({"surface": "roa", "kind": "ofc_solid", "amplitude": "1deg", "frequency": "7 rad/s"},
+         "frequency: '7 rad/s' is an angular rate; expected a frequency (Hz)"),
     ],
 )
 def test_bad_fault_spec_refused_naming_the_field(fields, needle):

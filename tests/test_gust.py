@@ -251,6 +251,30 @@ def test_make_gust_von_karman_and_none():
 def test_make_gust_accepts_unit_strings():
     g = make_gust({"kind": "one_minus_cosine", "w0": "12.845 m/s", "L": "47.9m"}, V=V, dt=0.005)
     assert g.at(0, 0.5 * L / V)[0] == pytest.approx(W0)
+    ft = make_gust({"kind": "cs25", "H": "200 ft", "altitude": "8 km", "t_start": "500ms",
+                    "F_g": "90%"}, V=V, dt=0.005)
+    assert (ft.params["H"], ft.params["altitude"], ft.params["t_start"], ft.params["F_g"]) == (
+        pytest.approx((60.96, 8000.0, 0.5, 0.9)))
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [
+        ({"kind": "one_minus_cosine", "w0": "12 kN", "L": 47.9},
+         "gust.w0: '12 kN' is a force; expected a speed (m/s, kn, km/h)"),
+        ({"kind": "one_minus_cosine", "w0": 12.0, "L": "47.9 s"}, "gust.L: '47.9 s' is a time"),
+        ({"kind": "one_minus_cosine", "w0": 12.0, "L": 47.9, "t_start": "1deg"},
+         "gust.t_start: '1deg' is an angle; expected a time"),
+        ({"kind": "cs25", "H": 50.0, "altitude": 8000.0, "F_g": "0.5 m"},
+         "gust.F_g: '0.5 m' is a length; expected a fraction (%)"),
+        ({"kind": "cs25", "H": 50.0, "altitude": 8000.0, "rho": "1 kg"},
+         "gust.rho: unknown unit 'kg' in '1 kg'; expected a plain number"),
+    ],
+)
+def test_make_gust_refuses_units_of_the_wrong_dimension(spec, needle):
+    with pytest.raises(GustError) as err:
+        make_gust(spec, V=V, dt=0.005)
+    assert needle in str(err.value)
 
 
 @pytest.mark.parametrize(

@@ -1,11 +1,11 @@
-"""Scenario files and unit parsing: the bundled cases load, bad input is refused by name."""
+"""Scenario files: the bundled cases load, bad input is refused by name (units: test_units)."""
 
 import math
 
 import pytest
 
 from gra_contract.scenario import ScenarioError, load_scenario, parse_scenario
-from gra_contract.units import UnitError, parse_quantity
+from gra_contract.topics import SENSOR_FIELDS
 
 BASE = {"name": "t", "duration": 1.0, "rate": 200}
 
@@ -39,12 +39,54 @@ def test_section5_fault_values_in_si():
         ({"noise": {"std": {"temperature": 1}}}, "noise.std.temperature"),
         ({"seed": 1.5}, "seed"),
         ({"gust": {"w0": 3}}, "gust"),
+        ({"rate": 5}, "rate: must be in [10, 5000] Hz"),
+        ({"duration": 7200}, "duration: must be in (0, 3600] s"),
+        ({"duration": "5deg"}, "duration: '5deg' is an angle; expected a time"),
+        ({"faults": [{"surface": "roa", "kind": "lip", "start_time": "5deg"}]},
+         "faults[0].start_time: '5deg' is an angle; expected a time (s, ms)"),
+        ({"faults": [{"surface": "roa", "kind": "lip", "value": "300ms"}]},
+         "faults[0].value: '300ms' is a time; expected an angle"),
+        ({"faults": [{"surface": "roa", "kind": "loe", "value": "5deg"}]},
+         "faults[0].value: '5deg' is an angle; expected a fraction"),
+        ({"faults": [{"surface": "roa", "kind": "ofc_solid", "amplitude": -0.1}]},
+         "faults[0].amplitude"),
+        ({"noise": {"std": {"q": "1deg"}}}, "noise.std.q: '1deg' is an angle; expected an "
+         "angular rate"),
+        ({"reference": {"theta_r": "2 m"}}, "reference.theta_r"),
+        ({"plant": {"perturb": {"stiffness": "5 kN"}}}, "plant.perturb.stiffness"),
+        ({"name": "  "}, "name"),
     ],
 )
 def test_bad_scenarios_are_refused_by_name(patch, needle):
     with pytest.raises(ScenarioError, match=None) as err:
         parse_scenario({**BASE, **patch})
     assert needle in str(err.value)
+
+
+def test_units_in_a_scenario_are_converted_by_dimension():
+    s = parse_scenario({
+        **BASE, "duration": "500ms", "reference": {"theta_r": "1deg"},
+        "noise": {"std": {"q": "0.1 deg/s", "z": "2 ft"}, "scale": "50%"},
+        "plant": {"perturb": {"stiffness": "5%"}},
+        "faults": [{"surface": "roa", "kind": "loe", "value": "50%", "start_time": "250 ms"}],
+    })
+    assert s.duration == 0.5 and s.theta_r == math.radians(1)
+    noise = dict(zip(SENSOR_FIELDS, s.noise_std, strict=True))
+    assert noise["q"] == 0.1 * math.pi / 180 * 0.5 and noise["z"] == 2 * 0.3048 * 0.5
+    assert s.perturb == {"stiffness": 0.05}
+    assert (s.faults[0].value, s.faults[0].start_time) == (0.5, 0.25)
+
+
+def test_scenario_file_errors_name_the_file(tmp_path):
+    p = tmp_path / "dup.yaml"
+    p.write_text("name: a\nrate: 100\nrate: 200\n")
+    with pytest.raises(ScenarioError, match=r"dup\.yaml: line 3: duplicate key 'rate' \(first at "
+                                            r"line 2\)"):
+        load_scenario(p)
+    p.write_text("name: a\nfaults: [{surface: roa, kind: lip, start_time: 5deg}]\n")
+    with pytest.raises(ScenarioError, match=r"dup\.yaml: faults\[0\]\.start_time: '5deg' is an "
+                                            r"angle"):
+        load_scenario(p)
 
 
 def test_noise_off_and_overrides():
@@ -54,6 +96,8 @@ def test_noise_off_and_overrides():
     assert (s2.rate, s2.n_steps) == (100.0, 100)
     with pytest.raises(ScenarioError, match="rate"):
         s.with_overrides(rate=0.0)
+    with pytest.raises(ScenarioError, match="duration"):
+        s.with_overrides(duration=1e5)
 
 
 def test_digest_is_content_based():
@@ -61,18 +105,3 @@ def test_digest_is_content_based():
     b = parse_scenario(dict(BASE), source="<memory>")
     c = parse_scenario({**BASE, "seed": 2})
     assert a.digest() == b.digest() != c.digest()
-
-
-@pytest.mark.parametrize(
-    ("text", "si"),
-    [("5deg", math.radians(5)), ("80 deg/s", math.radians(80)), (0.1, 0.1), ("7Hz", 7.0),
-     ("-2.5e-1rad", -0.25)],
-)
-def test_parse_quantity(text, si):
-    assert parse_quantity(text) == pytest.approx(si)
-
-
-@pytest.mark.parametrize("bad", ["five", "5 parsecs", float("nan"), True, None])
-def test_parse_quantity_refuses(bad):
-    with pytest.raises(UnitError):
-        parse_quantity(bad)

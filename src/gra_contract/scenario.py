@@ -4,7 +4,9 @@ A scenario is a YAML file (see ``bringup/scenarios/``) giving the duration and s
 the reference command r = [theta_r, alpha_r] (Section 5), the gust, sensor noise, the actuator
 faults to inject (with their simulated start times) and optional off-design plant perturbations
 (the paper's E·d model uncertainty).  Numbers are SI; strings with units (``"5deg"``) are accepted
-wherever an angle or rate is expected.
+where the key's dimension allows them (:mod:`gra_contract.units`: a ``start_time`` of ``"5deg"``
+is refused).  The schema is the dataclasses below, read by :func:`gra_contract.config.load`;
+the step grid is bounded: 0 < duration <= 3600 s, 10 Hz <= rate <= 5000 Hz.
 """
 
 from __future__ import annotations
@@ -12,14 +14,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, make_dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from gra_contract.config import ConfigError, load, load_yaml, setting
 from gra_contract.topics import FAULT_KINDS, SENSOR_FIELDS, SURFACES
-from gra_contract.units import UnitError, parse_quantity
 
 #: Bundled scenarios (the project is installed editable, so the source tree is at hand).
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "bringup" / "scenarios"
@@ -33,27 +34,37 @@ DEFAULT_NOISE_STD: dict[str, float] = {
     "a_z_wing": 0.05, "alpha_nose": math.radians(0.02),
 }
 CONTROLLERS: tuple[str, ...] = ("ftc", "sof", "ol")
-_TOP_KEYS = {
-    "name", "description", "duration", "rate", "seed", "reference", "gust", "noise", "faults",
-    "plant", "actuator", "observer", "controller",
+#: Dimension of each sensor's noise standard deviation (``n_z`` is a load factor, in g).
+SENSOR_DIMS: dict[str, str | None] = {
+    "z": "length", "theta": "angle", "q": "angular_rate", "alpha": "angle",
+    "a_z": "acceleration", "n_z": None, "z_wing": "length", "theta_wing": "angle",
+    "a_z_wing": "acceleration", "alpha_nose": "angle",
 }
-_FAULT_KEYS = {"surface", "kind", "value", "amplitude", "frequency", "start_time"}
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario file or override is invalid; the message names the key."""
+
+
+def fault_value_dim(fields: Mapping[str, Any]) -> str:
+    """Dimension of a fault's ``value``: the effectiveness of an LOE, else a lock angle."""
+    return "fraction" if fields.get("kind") == "loe" else "angle"
 
 
 @dataclass(frozen=True)
 class FaultEvent:
-    """One fault to inject: the fields of ``gra_interfaces/srv/InjectFault`` (SI units)."""
+    """One fault to inject: the fields of ``gra_interfaces/srv/InjectFault`` (SI units).
 
-    surface: str
-    kind: str
-    value: float = 0.0
-    amplitude: float = 0.0
-    frequency: float = 0.0
-    start_time: float = 0.0
+    A plain record: :func:`gra_contract.config.load` checks a scenario's entries by the field
+    rules below (``gra_faults.faults.FaultSpec`` checks a request by the same rules).
+    """
+
+    surface: str = setting(choices=SURFACES)
+    kind: str = setting(choices=tuple(FAULT_KINDS))
+    value: float = setting(0.0, dim=fault_value_dim)
+    amplitude: float = setting(0.0, dim="angle", ge=0.0)
+    frequency: float = setting(0.0, dim="frequency", ge=0.0)
+    start_time: float = setting(0.0, dim="time", ge=0.0)
 
 
 @dataclass(frozen=True)
@@ -110,47 +121,76 @@ class Scenario:
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _number(value: Any, where: str, *, minimum: float | None = None) -> float:
-    try:
-        x = parse_quantity(value, where)
-    except UnitError as exc:
-        raise ScenarioError(str(exc)) from None
-    if minimum is not None and x < minimum:
-        raise ScenarioError(f"{where}: must be >= {minimum}, got {value!r}")
-    return x
+@dataclass(frozen=True)
+class _Timing:
+    """The file's step grid; bounds keep a typo (``rate: 2``, ``duration: 36000``) from
+    starting a run that is useless or never ends."""
+
+    duration: float = setting(10.0, dim="time", gt=0.0, le=3600.0)
+    rate: float = setting(200.0, dim="frequency", ge=10.0, le=5000.0)
 
 
 def _check_timing(duration: float, rate: float) -> None:
-    if not (math.isfinite(rate) and rate > 0):
-        raise ScenarioError(f"rate: must be a positive step rate in Hz, got {rate!r}")
-    if not (math.isfinite(duration) and duration > 0):
-        raise ScenarioError(f"duration: must be a positive time in s, got {duration!r}")
+    load(_Timing, {"duration": duration, "rate": rate}, error=ScenarioError)
     steps = duration * rate
     if abs(steps - round(steps)) > 1e-6:
         raise ScenarioError(
-            f"duration: {duration} s is not a whole number of steps at {rate} Hz"
+            f"duration: {duration:g} s is not a whole number of steps at {rate:g} Hz"
         )
 
 
-def _parse_fault(item: Any, where: str) -> FaultEvent:
-    if not isinstance(item, dict):
-        raise ScenarioError(f"{where}: expected a mapping with surface, kind, ..., got {item!r}")
-    unknown = set(item) - _FAULT_KEYS
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key(s) {sorted(unknown)}")
-    surface = item.get("surface")
-    if surface not in SURFACES:
-        raise ScenarioError(f"{where}.surface: must be one of {list(SURFACES)}, got {surface!r}")
-    kind = item.get("kind")
-    if kind not in FAULT_KINDS:
-        raise ScenarioError(f"{where}.kind: must be one of {list(FAULT_KINDS)}, got {kind!r}")
-    nums = {
-        k: _number(item.get(k, 0.0), f"{where}.{k}")
-        for k in ("value", "amplitude", "frequency", "start_time")
-    }
-    if nums["start_time"] < 0:
-        raise ScenarioError(f"{where}.start_time: must be >= 0, got {item.get('start_time')!r}")
-    return FaultEvent(surface=surface, kind=kind, **nums)
+@dataclass(frozen=True)
+class _Reference:
+    theta_r: float = setting(0.0, dim="angle")
+    alpha_r: float = setting(0.0, dim="angle")
+
+
+#: ``noise.std``: one optional standard deviation (>= 0) per sensor, of the sensor's dimension.
+_NoiseStd = make_dataclass("_NoiseStd", [
+    (name, float | None, setting(None, dim=SENSOR_DIMS[name], ge=0.0)) for name in SENSOR_FIELDS
+], frozen=True)
+
+
+@dataclass(frozen=True)
+class _Noise:
+    std: _NoiseStd | None = None  # type: ignore[valid-type]
+    scale: float = setting(1.0, dim="fraction", ge=0.0)
+
+
+@dataclass(frozen=True)
+class _Plant:
+    config: str | None = None
+    matrices: str | None = None
+    perturb: dict[str, float] | None = setting(None, dim="fraction")
+
+
+@dataclass(frozen=True, kw_only=True)
+class _File(_Timing):
+    """The keys of a scenario file (``None`` where YAML leaves a key empty)."""
+
+    name: str = ""
+    description: str | None = None
+    seed: int = setting(1, ge=0)
+    reference: _Reference | None = None
+    gust: dict[str, Any] | None = None
+    noise: Any = field(default_factory=dict)
+    faults: tuple[FaultEvent, ...] | None = None
+    plant: _Plant | None = None
+    actuator: dict[str, Any] | None = None
+    observer: dict[str, Any] | None = None
+    controller: dict[str, Any] | None = None
+
+
+def _noise_std(noise: Any) -> tuple[float, ...]:
+    """Per-sensor noise: the defaults, ``std`` overrides, times ``scale``; none if off."""
+    if noise in (False, "off", None):
+        return (0.0,) * len(SENSOR_FIELDS)
+    if not isinstance(noise, Mapping):
+        raise ScenarioError(f"noise: expected a mapping, false or 'off', got {noise!r}")
+    spec = load(_Noise, noise, "noise", error=ScenarioError)
+    given = {k: getattr(spec.std, k, None) for k in SENSOR_FIELDS}
+    std = {k: DEFAULT_NOISE_STD[k] if v is None else v for k, v in given.items()}
+    return tuple(std[k] * spec.scale for k in SENSOR_FIELDS)
 
 
 def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
@@ -159,81 +199,32 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     Raises
     ------
     ScenarioError
-        Naming the offending key, e.g. ``faults[0].kind: must be one of [...]``.
+        Naming the offending key, e.g. ``faults[0].kind: must be one of [...]`` (after the
+        file name when ``source`` is one).
     """
-    if not isinstance(data, dict):
-        kind = type(data).__name__
-        raise ScenarioError(f"{source}: a scenario must be a YAML mapping, got {kind}")
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise ScenarioError(f"{source}: unknown key(s) {sorted(unknown)}")
-    name = data.get("name")
-    if not isinstance(name, str) or not name.strip():
-        raise ScenarioError(f"{source}: name: a non-empty string is required")
-    duration = _number(data.get("duration", 10.0), "duration")
-    rate = _number(data.get("rate", 200.0), "rate")
-    _check_timing(duration, rate)
-    seed = data.get("seed", 1)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError(f"seed: must be a non-negative integer, got {seed!r}")
-    ref = data.get("reference") or {}
-    if not isinstance(ref, dict) or set(ref) - {"theta_r", "alpha_r"}:
-        raise ScenarioError(f"reference: expected {{theta_r, alpha_r}}, got {ref!r}")
-    gust = data.get("gust") or {"kind": "none"}
-    if not isinstance(gust, dict) or "kind" not in gust:
-        raise ScenarioError(f"gust: expected a mapping with a 'kind', got {gust!r}")
-    noise = data.get("noise", {})
-    std = dict(DEFAULT_NOISE_STD)
-    if noise in (False, "off", None):
-        std = dict.fromkeys(SENSOR_FIELDS, 0.0)
-    elif isinstance(noise, dict):
-        if set(noise) - {"std", "scale"}:
-            raise ScenarioError(f"noise: unknown key(s) {sorted(set(noise) - {'std', 'scale'})}")
-        scale = _number(noise.get("scale", 1.0), "noise.scale", minimum=0.0)
-        for key, val in (noise.get("std") or {}).items():
-            if key not in std:
-                known = list(SENSOR_FIELDS)
-                raise ScenarioError(f"noise.std.{key}: unknown sensor (known: {known})")
-            std[key] = _number(val, f"noise.std.{key}", minimum=0.0)
-        std = {k: v * scale for k, v in std.items()}
-    else:
-        raise ScenarioError(f"noise: expected a mapping, false or 'off', got {noise!r}")
-    faults_raw = data.get("faults") or []
-    if not isinstance(faults_raw, list):
-        raise ScenarioError(f"faults: expected a list, got {faults_raw!r}")
-    faults = tuple(_parse_fault(f, f"faults[{i}]") for i, f in enumerate(faults_raw))
-    plant = data.get("plant") or {}
-    if not isinstance(plant, dict) or set(plant) - {"config", "matrices", "perturb"}:
-        raise ScenarioError(f"plant: expected keys config, matrices, perturb; got {plant!r}")
-    perturb_raw = plant.get("perturb") or {}
-    if not isinstance(perturb_raw, dict):
-        raise ScenarioError(f"plant.perturb: expected a mapping, got {perturb_raw!r}")
-    perturb = {k: _number(v, f"plant.perturb.{k}") for k, v in perturb_raw.items()}
-    sections: dict[str, dict[str, Any]] = {}
-    for key in ("actuator", "observer", "controller"):
-        val = data.get(key) or {}
-        if not isinstance(val, dict):
-            raise ScenarioError(f"{key}: expected a mapping, got {val!r}")
-        sections[key] = dict(val)
+    try:
+        if not isinstance(data, Mapping):
+            raise ScenarioError(f"a scenario must be a YAML mapping, got {type(data).__name__}")
+        f = load(_File, data, error=ScenarioError)
+        if not f.name.strip():
+            raise ScenarioError("name: a non-empty string is required")
+        _check_timing(f.duration, f.rate)
+        gust = f.gust or {"kind": "none"}
+        if "kind" not in gust:
+            raise ScenarioError(f"gust: expected a mapping with a 'kind', got {gust!r}")
+        noise_std = _noise_std(f.noise)
+    except ScenarioError as exc:
+        raise (ScenarioError(f"{source}: {exc}") if source != "<memory>" else exc) from None
+    ref, plant = f.reference or _Reference(), f.plant or _Plant()
     base = Path(source).parent if source != "<memory>" else Path.cwd()
-
-    def _path(p: Any, key: str) -> str | None:
-        if p is None:
-            return None
-        if not isinstance(p, str):
-            raise ScenarioError(f"plant.{key}: expected a file path, got {p!r}")
-        return str((base / p).resolve())
-
     return Scenario(
-        name=name.strip(), duration=duration, rate=rate, seed=seed,
-        description=str(data.get("description", "")),
-        theta_r=_number(ref.get("theta_r", 0.0), "reference.theta_r"),
-        alpha_r=_number(ref.get("alpha_r", 0.0), "reference.alpha_r"),
-        gust=dict(gust), noise_std=tuple(std[s] for s in SENSOR_FIELDS), faults=faults,
-        plant_config=_path(plant.get("config"), "config"),
-        plant_matrices=_path(plant.get("matrices"), "matrices"), perturb=perturb,
-        actuator=sections["actuator"], observer=sections["observer"],
-        controller=sections["controller"], source=source,
+        name=f.name.strip(), duration=f.duration, rate=f.rate, seed=f.seed,
+        description=f.description or "", theta_r=ref.theta_r, alpha_r=ref.alpha_r, gust=dict(gust),
+        noise_std=noise_std, faults=f.faults or (),
+        plant_config=None if plant.config is None else str((base / plant.config).resolve()),
+        plant_matrices=None if plant.matrices is None else str((base / plant.matrices).resolve()),
+        perturb=plant.perturb or {}, actuator=dict(f.actuator or {}),
+        observer=dict(f.observer or {}), controller=dict(f.controller or {}), source=source,
     )
 
 
@@ -252,8 +243,5 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and validate a scenario YAML file (or a bundled scenario by name)."""
     path = resolve_scenario_path(name_or_path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {exc}") from None
+    data = load_yaml(path, what="scenario", error=ScenarioError)
     return parse_scenario(data, source=str(path))

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from gra_contract.units import UnitError, parse_quantity
+from gra_contract.config import load, setting, validate
 
 
 class ActuatorError(ValueError):
@@ -47,32 +47,21 @@ class ActuatorParams:
     Raises
     ------
     ActuatorError
-        If a value is not a positive finite number (the message names the field).
+        If a value is not a positive finite number of its dimension (the message names the
+        field).
     """
 
-    bandwidth_hz: float = 8.0
-    max_deflection: float = math.radians(30.0)
-    max_rate: float = math.radians(80.0)
+    bandwidth_hz: float = setting(8.0, dim="frequency", gt=0.0)
+    max_deflection: float = setting(math.radians(30.0), dim="angle", gt=0.0)
+    max_rate: float = setting(math.radians(80.0), dim="angular_rate", gt=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            raw = getattr(self, f.name)
-            try:
-                value = parse_quantity(raw, f.name)
-            except UnitError as exc:
-                raise ActuatorError(str(exc)) from None
-            if value <= 0.0:
-                raise ActuatorError(f"{f.name} must be > 0, got {raw!r}")
-            object.__setattr__(self, f.name, value)
+        validate(self, error=ActuatorError)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> ActuatorParams:
         """Build from a scenario's ``actuator`` section; unknown keys raise ActuatorError."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ActuatorError(f"actuator: unknown key(s) {unknown} (known: {sorted(known)})")
-        return cls(**values)
+        return load(cls, values, "actuator", error=ActuatorError)
 
     @property
     def omega(self) -> float:

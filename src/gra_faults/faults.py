@@ -23,11 +23,12 @@ rate clipping of an OFC.  (A 2 deg, 7 Hz solid OFC needs 2 pi 7 2 = 88 deg/s, so
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-from gra_contract.topics import FAULT_KINDS, SURFACES
-from gra_contract.units import UnitError, parse_quantity
+from gra_contract.config import load
+from gra_contract.scenario import FaultEvent
+from gra_contract.topics import FAULT_KINDS
 
 _OFC = ("ofc_liquid", "ofc_solid")
 
@@ -47,21 +48,25 @@ class FaultSpec:
     kind : str
         One of ``FAULT_KINDS``: 'none' (clears the surface), 'lip', 'loe', 'ofc_liquid',
         'ofc_solid'.
-    value : float
-        lip: the locked deflection (rad); loe: the effectiveness l_i in [0, 1].
-    amplitude : float
+    value : float or str
+        lip: the locked deflection (rad, or e.g. ``"5deg"``); loe: the effectiveness l_i in
+        [0, 1] (or e.g. ``"50%"``).
+    amplitude : float or str
         OFC amplitude A (rad), >= 0.
-    frequency : float
+    frequency : float or str
         OFC frequency f (Hz), >= 0 (and > 0 for an OFC).
-    start_time : float
+    start_time : float or str
         Simulated time (s) from which the fault applies, >= 0.
+
+    Unit strings must be of the field's dimension (:mod:`gra_contract.units`).
 
     Raises
     ------
     FaultError
-        On an unknown surface or kind, a non-finite number, an LOE value outside [0, 1], a
-        negative amplitude, frequency or start time.  The limits that depend on the actuator
-        (lock value and OFC amplitude within the stops) are checked by :meth:`check_limits`.
+        On an unknown surface or kind, a non-finite number or a unit of the wrong dimension,
+        an LOE value outside [0, 1], a negative amplitude, frequency or start time.  The
+        limits that depend on the actuator (lock value and OFC amplitude within the stops) are
+        checked by :meth:`check_limits`.
     """
 
     surface: str
@@ -72,23 +77,14 @@ class FaultSpec:
     start_time: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.surface not in SURFACES:
-            raise FaultError(f"surface must be one of {list(SURFACES)}, got {self.surface!r}")
-        if not isinstance(self.kind, str) or self.kind not in FAULT_KINDS:
-            raise FaultError(f"kind must be one of {list(FAULT_KINDS)}, got {self.kind!r}")
-        for name in ("value", "amplitude", "frequency", "start_time"):
-            raw = getattr(self, name)
-            try:
-                number = parse_quantity(raw, name)
-            except UnitError as exc:
-                raise FaultError(str(exc)) from None
-            object.__setattr__(self, name, number)
-        for name in ("amplitude", "frequency", "start_time"):
-            if getattr(self, name) < 0.0:
-                raise FaultError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        # The rules (surface, kind, dimensions, >= 0) are a scenario fault entry's.
+        checked = load(FaultEvent, {f.name: getattr(self, f.name) for f in fields(self)},
+                       error=FaultError)
+        for f in fields(self):
+            object.__setattr__(self, f.name, getattr(checked, f.name))
         if self.kind == "loe" and not 0.0 <= self.value <= 1.0:
             raise FaultError(f"value (LOE effectiveness l_i) must be within [0, 1], got "
-                             f"{self.value!r}")
+                             f"{self.value:g}")
         if self.kind in _OFC and self.frequency == 0.0:
             raise FaultError(f"frequency of an {self.kind} fault must be > 0 Hz, got 0.0")
 
@@ -103,14 +99,14 @@ class FaultSpec:
         lim = float(max_deflection)
         if self.kind == "lip" and abs(self.value) > lim:
             raise FaultError(
-                f"value (LIP lock deflection) {self.value!r} rad "
-                f"({math.degrees(self.value):.2f} deg) is beyond max_deflection {lim!r} rad "
+                f"value (LIP lock deflection) {self.value:g} rad "
+                f"({math.degrees(self.value):.2f} deg) is beyond max_deflection {lim:g} rad "
                 f"({math.degrees(lim):.2f} deg)"
             )
         if self.kind in _OFC and self.amplitude > lim:
             raise FaultError(
-                f"amplitude (OFC) {self.amplitude!r} rad ({math.degrees(self.amplitude):.2f} "
-                f"deg) is beyond max_deflection {lim!r} rad ({math.degrees(lim):.2f} deg)"
+                f"amplitude (OFC) {self.amplitude:g} rad ({math.degrees(self.amplitude):.2f} "
+                f"deg) is beyond max_deflection {lim:g} rad ({math.degrees(lim):.2f} deg)"
             )
 
     @property

@@ -6,7 +6,7 @@ gust reference point and its time derivative ``w_g_dot`` (m/s^2), the two fields
 :func:`make_gust`; the plant then asks :meth:`GustSource.at` once per step.
 
 Only numpy is used (plus the pure-Python unit parser of :mod:`gra_contract.units`, so scenario
-values such as ``"25 m"`` are accepted).
+values such as ``"25 m"`` are accepted where the field is a length, and refused elsewhere).
 """
 
 from __future__ import annotations
@@ -46,16 +46,16 @@ class GustError(ValueError):
 
 
 # -- small validators ---------------------------------------------------------------------------
-def _finite(name: str, value: Any) -> float:
+def _finite(name: str, value: Any, dim: str | None) -> float:
     try:
-        x = parse_quantity(value, name)
+        x = parse_quantity(value, name, dim)
     except UnitError as exc:
         raise GustError(str(exc)) from None
     return x
 
 
-def _positive(name: str, value: Any) -> float:
-    x = _finite(name, value)
+def _positive(name: str, value: Any, dim: str | None) -> float:
+    x = _finite(name, value, dim)
     if x <= 0.0:
         raise GustError(f"{name} must be > 0, got {value!r}")
     return x
@@ -116,10 +116,10 @@ def one_minus_cosine(
     GustError
         On a non-positive ``V`` or ``L`` or any non-finite argument.
     """
-    w0 = _finite("w0", w0)
-    V = _positive("V", V)
-    L = _positive("L", L)
-    t_start = _finite("t_start", t_start)
+    w0 = _finite("w0", w0, "speed")
+    V = _positive("V", V, "speed")
+    L = _positive("L", L, "length")
+    t_start = _finite("t_start", t_start, "time")
     tt, scalar = _times(t)
     tau = tt - t_start
     inside = (tau >= 0.0) & (tau <= L / V)
@@ -140,7 +140,7 @@ def cs25_reference_gust_velocity(altitude_m: float) -> float:
     GustError
         If the altitude is outside [0, 18288] m, where CS-25 defines no value.
     """
-    h = _finite("altitude_m", altitude_m)
+    h = _finite("altitude_m", altitude_m, "length")
     if not _UREF_ALT[0] <= h <= _UREF_ALT[-1]:
         raise GustError(
             f"altitude_m must be within [0, {_UREF_ALT[-1]:.0f}] m for CS-25 gusts, got {h!r}"
@@ -149,7 +149,7 @@ def cs25_reference_gust_velocity(altitude_m: float) -> float:
 
 
 def _check_gradient(H: Any) -> float:
-    h = _finite("H", H)
+    h = _finite("H", H, "length")
     if not H_MIN <= h <= H_MAX:
         raise GustError(
             f"H (gust gradient) must be within [{H_MIN:g}, {H_MAX:g}] m (CS-25.341), got {H!r}"
@@ -176,7 +176,7 @@ def cs25_design_gust_velocity(H: float, altitude_m: float, F_g: float) -> float:
         U_ds in m/s **EAS**; convert with :func:`eas_to_tas` before driving Eq. (1).
     """
     h = _check_gradient(H)
-    fg = _positive("F_g", F_g)
+    fg = _positive("F_g", F_g, "fraction")
     if fg > 1.0:
         raise GustError(f"F_g must be within (0, 1], got {F_g!r}")
     return cs25_reference_gust_velocity(altitude_m) * fg * (h / H_MAX) ** (1.0 / 6.0)
@@ -206,16 +206,16 @@ def cs25_flight_profile_alleviation(
     GustError
         Naming the bad mass, ratio or altitude.
     """
-    mtow = _positive("mtow", mtow)
-    r1 = _positive("mlw", mlw) / mtow
-    r2 = _positive("mzfw", mzfw) / mtow
+    mtow = _positive("mtow", mtow, None)
+    r1 = _positive("mlw", mlw, None) / mtow
+    r2 = _positive("mzfw", mzfw, None) / mtow
     for name, r in (("mlw", r1), ("mzfw", r2)):
         if r > 1.0:
             raise GustError(f"{name} must not exceed mtow ({name}/mtow = {r:.4g})")
-    zmo = _positive("zmo_m", zmo_m)
+    zmo = _positive("zmo_m", zmo_m, "length")
     if zmo >= _FGZ_ALT:
         raise GustError(f"zmo_m must be below {_FGZ_ALT:.0f} m, got {zmo_m!r}")
-    h = _finite("altitude_m", altitude_m)
+    h = _finite("altitude_m", altitude_m, "length")
     if not 0.0 <= h <= zmo:
         raise GustError(f"altitude_m must be within [0, zmo_m = {zmo:g}] m, got {altitude_m!r}")
     f_sl = 0.5 * ((1.0 - zmo / _FGZ_ALT) + math.sqrt(r2 * math.tan(math.pi * r1 / 4.0)))
@@ -230,7 +230,7 @@ def isa_density(altitude_m: float) -> float:
     GustError
         Outside [0, 20000] m.
     """
-    h = _finite("altitude_m", altitude_m)
+    h = _finite("altitude_m", altitude_m, "length")
     if not 0.0 <= h <= 20000.0:
         raise GustError(f"altitude_m must be within [0, 20000] m for the ISA model, got {h!r}")
     g0, R, T0, p0, lapse = 9.80665, 287.05287, 288.15, 101325.0, 0.0065
@@ -246,7 +246,7 @@ def isa_density(altitude_m: float) -> float:
 
 def eas_to_tas(u_eas: float, rho: float) -> float:
     """True from equivalent airspeed: ``U_tas = U_eas sqrt(rho0 / rho)``, rho0 = 1.225 kg/m^3."""
-    return _finite("u_eas", u_eas) * math.sqrt(RHO0 / _positive("rho", rho))
+    return _finite("u_eas", u_eas, "speed") * math.sqrt(RHO0 / _positive("rho", rho, None))
 
 
 def cs25_gust(
@@ -289,8 +289,8 @@ def von_karman_psd(omega: float | np.ndarray, sigma: float, L: float = VK_DEFAUL
     one-sided, so that the integral over ``Omega`` in [0, inf) is ``sigma**2``.  In time at
     airspeed V the one-sided PSD per Hz is ``2 pi Phi(2 pi f / V) / V``.
     """
-    sigma = _finite("sigma", sigma)
-    L = _positive("L", L)
+    sigma = _finite("sigma", sigma, "speed")
+    L = _positive("L", L, "length")
     x = (1.339 * L * np.asarray(omega, dtype=float)) ** 2
     return sigma**2 * L / np.pi * (1.0 + 8.0 / 3.0 * x) / (1.0 + x) ** (11.0 / 6.0)
 
@@ -346,12 +346,12 @@ class VonKarmanTurbulence:
     def __init__(
         self, sigma: float, V: float, L: float = VK_DEFAULT_L, *, dt: float, seed: int
     ) -> None:
-        self.sigma = _finite("sigma", sigma)
+        self.sigma = _finite("sigma", sigma, "speed")
         if self.sigma < 0.0:
             raise GustError(f"sigma must be >= 0, got {sigma!r}")
-        self.V = _positive("V", V)
-        self.L = _positive("L", L)
-        self.dt = _positive("dt", dt)
+        self.V = _positive("V", V, "speed")
+        self.L = _positive("L", L, "length")
+        self.dt = _positive("dt", dt, "time")
         self.seed = _seed(seed)
         T = self.L / self.V
         r = _VK_ROOTS
@@ -465,6 +465,13 @@ _SPEC_FIELDS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     "von_karman": (("sigma", "seed"), {"L": VK_DEFAULT_L}),
 }
 _MASS_FIELDS = ("mlw", "mtow", "mzfw", "zmo")
+#: Dimension of each spec field (:mod:`gra_contract.units`); masses (kg) and rho (kg/m^3)
+#: have no unit in the table, so they are plain SI numbers.
+_SPEC_DIMS: dict[str, str | None] = {
+    "w0": "speed", "L": "length", "t_start": "time", "H": "length", "altitude": "length",
+    "F_g": "fraction", "mlw": None, "mtow": None, "mzfw": None, "zmo": "length", "rho": None,
+    "sigma": "speed",
+}
 
 
 def make_gust(spec: Mapping[str, Any], V: float, dt: float) -> GustSource:
@@ -503,8 +510,8 @@ def make_gust(spec: Mapping[str, Any], V: float, dt: float) -> GustSource:
     kind = spec.get("kind")
     if not isinstance(kind, str) or kind not in _SPEC_FIELDS:
         raise GustError(f"gust kind must be one of {sorted(_SPEC_FIELDS)}, got {kind!r}")
-    V = _positive("V", V)
-    dt = _positive("dt", dt)
+    V = _positive("V", V, "speed")
+    dt = _positive("dt", dt, "time")
     required, optional = _SPEC_FIELDS[kind]
     given = {key: val for key, val in spec.items() if key != "kind"}
     unknown = sorted(set(given) - set(required) - set(optional))
@@ -516,7 +523,7 @@ def make_gust(spec: Mapping[str, Any], V: float, dt: float) -> GustSource:
     p: dict[str, Any] = {**optional, **given}
     for key, val in p.items():
         if val is not None and key != "seed":
-            p[key] = _finite(f"gust.{key}", val)
+            p[key] = _finite(f"gust.{key}", val, _SPEC_DIMS[key])
 
     if kind == "none":
         return GustSource(kind, {}, lambda k, t: (0.0, 0.0))
@@ -543,7 +550,8 @@ def _make_cs25(p: dict[str, Any], V: float) -> GustSource:
                                              p["altitude"])
     else:
         fg = 1.0 if p["F_g"] is None else p["F_g"]
-    rho = isa_density(p["altitude"]) if p["rho"] is None else _positive("gust.rho", p["rho"])
+    rho = (isa_density(p["altitude"]) if p["rho"] is None
+           else _positive("gust.rho", p["rho"], None))
     u_tas = eas_to_tas(cs25_design_gust_velocity(p["H"], p["altitude"], fg), rho)
     params = {**p, "F_g": fg, "rho": rho, "U_ds_tas": u_tas}
     H, ts = p["H"], p["t_start"]

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 from gra_contract.topics import FAULT_KINDS, INJECT_SERVICE, STATUS_SERVICE, SURFACES
 from gra_contract.units import parse_quantity
-from gra_ros.env import isolated_env, validate_domain_id
+from gra_ros.client import ros_client
+from gra_ros.env import validate_domain_id
 
 
 class FaultCliError(Exception):
@@ -25,31 +27,14 @@ def _domain(domain: int | None) -> int:
     return validate_domain_id(env)
 
 
-def _call(domain: int, srv_type, name: str, request, timeout: float):
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-
-    from gra_ros.messages import call_service
-
-    env = isolated_env(domain)
-    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
-        os.environ[key] = env[key]
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
-        node = Node("gra_fault_cli", context=context, start_parameter_services=False,
-                    enable_rosout=False)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        client = node.create_client(srv_type, name)
+def _call(domain: int, srv_type: Any, name: str, request: Any, timeout: float) -> Any:
+    """The response of one call of service ``name`` on the graph of ``domain``."""
+    with ros_client(domain, "gra_fault_cli") as ros:
         try:
-            return call_service(node, client, request, timeout, executor=executor)
+            return ros.call(srv_type, name, request, timeout)
         except TimeoutError as exc:
             raise FaultCliError(f"{exc} on ROS_DOMAIN_ID={domain}: is a graph running there?"
                                 ) from None
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def inject(surface: str, kind: str, value: str = "0", amplitude: str = "0",
@@ -63,10 +48,11 @@ def inject(surface: str, kind: str, value: str = "0", amplitude: str = "0",
     if kind not in FAULT_KINDS:
         raise FaultCliError(f"--kind must be one of {list(FAULT_KINDS)}, got {kind!r}")
     req = InjectFault.Request(
-        surface=surface, kind=kind, value=parse_quantity(value, "--value"),
-        amplitude=parse_quantity(amplitude, "--amplitude"),
-        frequency=parse_quantity(frequency, "--frequency"),
-        start_time=parse_quantity(at, "--at"),
+        surface=surface, kind=kind,
+        value=parse_quantity(value, "--value", "fraction" if kind == "loe" else "angle"),
+        amplitude=parse_quantity(amplitude, "--amplitude", "angle"),
+        frequency=parse_quantity(frequency, "--frequency", "frequency"),
+        start_time=parse_quantity(at, "--at", "time"),
     )
     resp = _call(_domain(domain), InjectFault, INJECT_SERVICE, req, timeout)
     return resp.success, resp.message, resp.effective_time
