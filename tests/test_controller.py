@@ -137,7 +137,8 @@ def test_reference_lqr_stabilises_and_initial_gains(dm_servo, ftc_servo):
     ctrl.reset()
     x_hat = np.random.default_rng(0).standard_normal(dm_servo.n_p) * 1e-3
     u, _ = ctrl.step(0, np.zeros(10), x_hat, np.ones(3), np.zeros(3))
-    assert np.allclose(u, np.clip(ref.G @ x_hat, -ctrl.params.u_max, ctrl.params.u_max),
+    u_max = ctrl.designed.params.u_max
+    assert np.allclose(u, np.clip(ref.designed.G @ x_hat, -u_max, u_max),
                        rtol=1e-9, atol=1e-12)
 
 
@@ -156,7 +157,7 @@ def test_ftc_tracks_reference_and_cuts_loads(toy, dm_id, ftc_id):
     assert np.max(np.abs(theta - theta_m)) < 0.2 * np.max(np.abs(ol["y"][:, 1]))
     rbm = np.max(np.abs(out["y"][:, 10]))
     assert rbm < 0.9 * np.max(np.abs(ol["y"][:, 10]))
-    assert np.max(np.abs(out["u"])) < ctrl.params.u_max
+    assert np.max(np.abs(out["u"])) < ctrl.designed.params.u_max
     assert abs(theta[-1]) < math.radians(0.05)
     # The observer tracked the true state in the loop (same model, no noise).
     err = out["x_hat"][:, dm_id.sx] - np.array([dm_id.reduce_state(x) for x in out["x"]])
@@ -176,9 +177,9 @@ def test_gains_and_estimates_bounded_long_run(toy, dm_servo, ftc_servo):
                       noise_std=STD, actuator=bank, seed=9)
     assert np.all(np.isfinite(out["u"]))
     norms = ctrl.gain_norms()
-    p = ctrl.params
-    assert 0.0 < norms["dG_e"] <= p.radius * np.linalg.norm(ctrl.G_e0) + 1e-12
-    assert norms["dG_m"] <= p.radius * np.linalg.norm(ctrl.G_m0) + 1e-12
+    d = ctrl.designed
+    assert 0.0 < norms["dG_e"] <= d.params.radius * np.linalg.norm(d.G_e0) + 1e-12
+    assert norms["dG_m"] <= d.params.radius * np.linalg.norm(d.G_m0) + 1e-12
     assert norms["G_d"] < math.radians(2.0)
     assert np.all((out["l_hat"] >= 0.0) & (out["l_hat"] <= 1.0))
     assert np.min(out["l_hat"][-1]) > 0.8  # healthy stays healthy
@@ -212,6 +213,11 @@ def test_ftc_validation(dm_id, ftc_id):
     with pytest.raises(ControllerError, match="unknown key"):
         FTCParams.from_mapping({"gamma": 1.0})
     assert FTCParams.from_mapping({"reference": {"w_rbm": 2.0}}).reference.w_rbm == 2.0
+    with pytest.raises(ControllerError, match=r"controller\.ftc\.reference\.s_rbm: .*moment"):
+        FTCParams.from_mapping({"reference": {"s_rbm": "3deg"}})
+    assert FTCParams.from_mapping({"u_max": "20deg"}).u_max == pytest.approx(math.radians(20.0))
+    with pytest.raises(ControllerError, match="FTCDesign"):
+        FTCController(ctrl.report)
 
 
 # -- SOF and OL -----------------------------------------------------------------------------
@@ -239,6 +245,11 @@ def test_sof_stable_better_than_zero_and_cached(dm_servo, tmp_path):
     assert np.all(np.isnan(row[:3])) and np.array_equal(row[3:], np.zeros(len(row) - 3))
     with pytest.raises(SOFError, match="alpha_nose"):
         SOFParams(sensors=("q", "n_z"))
+    with pytest.raises(SOFError, match="repeats"):
+        SOFParams(sensors=("alpha_nose", "q", "q"))
+    with pytest.raises(SOFError, match=r"controller\.sof\.max_iter: must be >= 1"):
+        SOFParams.from_mapping({"max_iter": 0})
+    assert SOFController(sof.designed).K is sof.K  # the design is shared, not copied
     with pytest.raises(SOFError, match="y_meas"):
         sof.step(0, np.zeros(4))
 

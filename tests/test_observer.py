@@ -42,7 +42,7 @@ def _open_loop(model, obs, steps, *, fault=(0.0, 0.0, 0.0), u=None, gust=None, n
     rng = np.random.default_rng(seed)
     x = np.zeros(model.n_states) if x0 is None else x0.copy()
     errs, fa, lh, xs = [], [], [], []
-    dm = obs.dm
+    dm = obs.designed.dm
     prev = None
     for k in range(steps):
         w = 0.0 if gust is None else float(gust(k * DT))
@@ -63,25 +63,25 @@ def _open_loop(model, obs, steps, *, fault=(0.0, 0.0, 0.0), u=None, gust=None, n
 def test_matching_conditions_schur_and_decoupling(toy, servo):
     dm = DesignModel.from_model(toy, servo=servo)
     obs = AdaptiveUIO.design(dm, DT)
-    rep = obs.report
+    rep, m = obs.report, obs.designed.matrices
     assert set(rep["matching"]) == {"eq8", "eq9", "eq10"}
     assert max(rep["matching"].values()) <= MATCH_TOL
     # Eqs. 8-10 recomputed here from the exposed matrices, not from the report.
     I = np.eye(dm.n_p)
-    assert np.allclose(obs.J, I - obs.H @ obs.C_o, atol=1e-12)
-    assert np.allclose(obs.F, obs.J @ obs.A_o - obs.K1 @ obs.C_o, atol=1e-12)
-    assert np.allclose(obs.K2, obs.F @ obs.H, atol=1e-12)
+    assert np.allclose(m.J, I - m.H @ m.C_o, atol=1e-12)
+    assert np.allclose(m.F, m.J @ m.A_o - m.K1 @ m.C_o, atol=1e-12)
+    assert np.allclose(m.K2, m.F @ m.H, atol=1e-12)
     assert rep["spectral_radius_F"] < 1.0
     assert rep["decay_margin_F_rad_s"] >= 0.99 * ObserverParams().decay_margin
     assert rep["decay_margin_state_fault_rad_s"] >= 0.99 * ObserverParams().decay_margin
     # The gust enters neither through J B_w - K D_g nor through H D_g (exact decoupling).
-    bw = np.linalg.norm(obs.Bw_o)
-    assert np.linalg.norm(obs.J @ obs.Bw_o - obs.K @ obs.D_o) / bw < 1e-10
-    assert np.linalg.norm(obs.H @ obs.D_o) / bw < 1e-10
+    bw = np.linalg.norm(m.Bw_o)
+    assert np.linalg.norm(m.J @ m.Bw_o - m.K @ m.D_o) / bw < 1e-10
+    assert np.linalg.norm(m.H @ m.D_o) / bw < 1e-10
     route = rep["paper_route"]
     assert route["rank_condition_holds"] == (route["rank_CpBw"] == route["rank_Bw"])
     # Faults stay visible.
-    assert np.linalg.matrix_rank(obs._JB[: dm.n_x]) == 3
+    assert np.linalg.matrix_rank(m.JB[: dm.n_x]) == 3
 
 
 def test_plain_uio_error_decays(toy, toy_dm):
@@ -192,3 +192,20 @@ def test_step_and_parameter_validation(toy_dm):
         AdaptiveUIO.design("not a model", DT)
     assert ObserverParams.from_mapping({"estimation": {"beta": 2.0}}).estimation.beta == (
         2.0, 2.0, 2.0)
+    # The loader names the dotted path and converts unit strings to SI.
+    with pytest.raises(ObserverError, match=r"observer\.estimation\.u_ref: must be > 0"):
+        ObserverParams.from_mapping({"estimation": {"u_ref": -1.0}})
+    est = ObserverParams.from_mapping({"estimation": {"f_max": "20deg"}}).estimation
+    assert est.f_max == pytest.approx(math.radians(20.0))
+
+
+def test_observers_share_one_frozen_design(toy_dm):
+    """The design is computed once; each observer built from it has its own state."""
+    obs = AdaptiveUIO.design(toy_dm, DT)
+    twin = AdaptiveUIO(obs.designed)
+    rng = np.random.default_rng(1)
+    for k in range(5):
+        obs.step(0.01 * rng.standard_normal(10), np.zeros(2), None if k == 0 else np.zeros(3))
+    assert np.any(obs.x_hat != 0.0) and np.all(twin.x_hat == 0.0) and twin.k == 0
+    with pytest.raises(ObserverError, match="ObserverDesign"):
+        AdaptiveUIO(obs.report)

@@ -75,11 +75,23 @@ from typing import Any
 
 import numpy as np
 
+from gra_contract.config import load, setting, validate
 from gra_contract.topics import SENSOR_FIELDS
-from gra_controller.base import reference_row
-from gra_controller.reference import ReferenceModel, ReferenceParams, design_gust
-from gra_design.design_model import TRACKED, DesignModel
-from gra_design.linear import DesignError, as_vector, check_dt, dlyap
+from gra_controller.base import (
+    checked_vector,
+    command_limit,
+    reference_row,
+    sensor_index,
+)
+from gra_controller.reference import (
+    ReferenceDesign,
+    ReferenceModel,
+    ReferenceParams,
+    design_gust,
+    design_reference,
+)
+from gra_design.design_model import TRACKED, DesignModel, SampledDesign, checked_design_args
+from gra_design.linear import DesignError, dlyap
 
 
 class ControllerError(DesignError):
@@ -89,6 +101,9 @@ class ControllerError(DesignError):
 @dataclass(frozen=True)
 class FTCParams:
     """Parameters of :class:`FTCController` (SI units).
+
+    Each field's rule is in its :func:`~gra_contract.config.setting`, checked on construction
+    (angles also take unit strings, ``'1deg'``).
 
     Parameters
     ----------
@@ -117,63 +132,37 @@ class FTCParams:
     """
 
     reference: ReferenceParams = field(default_factory=ReferenceParams)
-    gamma_e: float = 0.2
-    gamma_m: float = 0.2
-    gamma_f: float = 0.5
-    gamma_d: float = 1.0
-    sigma: float = 0.05
-    deadzone: float = math.radians(0.05)
-    radius: float = 0.5
-    u_max: float = math.radians(30.0)
-    alloc_eps: float = 0.1
-    trust_f0: float = math.radians(1.0)
-    trust_f1: float = math.radians(1.0)
-    trust_gain: float = 100.0
+    gamma_e: float = setting(0.2, ge=0.0)
+    gamma_m: float = setting(0.2, ge=0.0)
+    gamma_f: float = setting(0.5, ge=0.0)
+    gamma_d: float = setting(1.0, ge=0.0)
+    sigma: float = setting(0.05, ge=0.0)
+    deadzone: float = setting(math.radians(0.05), dim="angle", ge=0.0)
+    radius: float = setting(0.5, gt=0.0)
+    u_max: float = command_limit()
+    alloc_eps: float = setting(0.1, gt=0.0)
+    trust_f0: float = setting(math.radians(1.0), dim="angle", ge=0.0)
+    trust_f1: float = setting(math.radians(1.0), dim="angle", gt=0.0)
+    trust_gain: float = setting(100.0, ge=0.0)
     antiwindup: bool = True
-    theta_r: float = 0.0
-    alpha_r: float = 0.0
-    sensor_std: Mapping[str, float] | None = None
+    theta_r: float = setting(0.0, dim="angle")
+    alpha_r: float = setting(0.0, dim="angle")
+    sensor_std: Mapping[str, float] | None = setting(None, ge=0.0, keys=SENSOR_FIELDS)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.reference, ReferenceParams):
-            raise ControllerError(f"reference must be ReferenceParams, got "
-                                  f"{type(self.reference).__name__}")
-        for name, positive in (("gamma_e", False), ("gamma_m", False), ("gamma_f", False),
-                               ("gamma_d", False), ("sigma", False), ("deadzone", False),
-                               ("radius", True), ("u_max", True), ("alloc_eps", True),
-                               ("trust_f0", False), ("trust_f1", True), ("trust_gain", False),
-                               ("theta_r", None), ("alpha_r", None)):
-            v = getattr(self, name)
-            ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-            if ok and positive is not None:
-                ok = v > 0.0 if positive else v >= 0.0
-            if not ok:
-                bound = "" if positive is None else (" > 0" if positive else " >= 0")
-                raise ControllerError(f"{name} must be a finite number{bound}, got {v!r}")
+        validate(self, error=ControllerError)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> FTCParams:
-        """Build from a plain mapping (a scenario's ``controller`` section); ``reference`` may
-        be a nested mapping.
+        """Build from a plain mapping (a scenario's ``controller.ftc`` section); ``reference``
+        may be a nested mapping.
 
         Raises
         ------
         ControllerError
             On an unknown key or a bad value.
         """
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ControllerError(f"controller: unknown key(s) {unknown} (known: "
-                                  f"{sorted(known)})")
-        kw = dict(values)
-        ref = kw.get("reference")
-        if isinstance(ref, Mapping):
-            try:
-                kw["reference"] = ReferenceParams(**ref)
-            except TypeError as exc:
-                raise ControllerError(f"controller.reference: {exc}") from None
-        return cls(**kw)
+        return load(cls, values, "controller.ftc", error=ControllerError)
 
 
 def _project(delta: np.ndarray, radius: float) -> np.ndarray:
@@ -181,91 +170,169 @@ def _project(delta: np.ndarray, radius: float) -> np.ndarray:
     return delta if norm <= radius else delta * (radius / norm)
 
 
+@dataclass(frozen=True, eq=False)
+class FTCDesign:
+    """The designed FTC law, fixed for a run: M, the initial gains of Theorem 2, ``P_mp`` and
+    the allocation metric.
+
+    Built by :func:`design_ftc`; :class:`FTCController` steps it.
+
+    Attributes
+    ----------
+    dm : DesignModel
+    dt : float
+    params : FTCParams
+    reference : ReferenceDesign
+        The reference LQR and M (Eqs. 4-5).
+    Dp : ndarray
+        Gust reconstruction ``w_hat = Dp (y_s - C_s x_hat)`` (drives M).
+    G_e0, G_m0, G_f0 : ndarray
+        Initial gains of Theorem 2 (``-G``, ``G``, ``-I``).
+    P_mp : ndarray
+        Lyapunov solution of ``A_pH`` with the closed-loop stage cost (Eqs. 22-25).
+    rho_map : ndarray
+        ``R_d^-1 Gam_u' P_mp``: the common direction ``rho`` of the laws is ``rho_map e``.
+    N_alloc : ndarray
+        Allocation metric ``Gam_f' P_mp Gam_f`` (symmetrised).
+    yr_index : ndarray of int
+        Positions of the tracked outputs (theta, alpha) in the sensor vector.
+    phi_ref2, f_ref2 : float
+        Squared normalisations of the state and fault regressors.
+    report : dict
+        Checks of the initial gains and of ``P_mp``, the reference's report, the metric.
+    """
+
+    dm: DesignModel
+    dt: float
+    params: FTCParams
+    reference: ReferenceDesign
+    Dp: np.ndarray
+    G_e0: np.ndarray
+    G_m0: np.ndarray
+    G_f0: np.ndarray
+    P_mp: np.ndarray
+    rho_map: np.ndarray
+    N_alloc: np.ndarray
+    yr_index: np.ndarray
+    phi_ref2: float
+    f_ref2: float
+    report: dict[str, Any]
+
+
+def design_ftc(design_model: DesignModel, dt: float,
+               params: FTCParams | None = None) -> FTCDesign:
+    """Design M, the initial gains of Theorem 2, ``P_mp`` and the allocation metric.
+
+    Raises
+    ------
+    ControllerError
+        On bad arguments or a failed reference design.
+    """
+    dm, dt, p = checked_design_args(design_model, dt, params, FTCParams, ControllerError)
+    try:
+        ref = design_reference(dm, dt, p.reference)
+        Dp, _ = dm.gust_reconstruction(p.sensor_std)
+    except DesignError as exc:
+        raise ControllerError(str(exc)) from None
+    sd = dm.sampled(dt)
+    G = ref.G
+    G_e0, G_m0, G_f0 = _initial_gains(sd, ref)
+    P_mp = _lyapunov_metric(ref)
+    Nm = sd.Gam_f.T @ P_mp @ sd.Gam_f
+    N_alloc = 0.5 * (Nm + Nm.T)
+    report = {
+        "reference": dict(ref.report),
+        "G_e0_equals_minus_G": float(np.linalg.norm(G_e0 + G) / np.linalg.norm(G)),
+        "G_m0_equals_G": float(np.linalg.norm(G_m0 - G) / np.linalg.norm(G)),
+        "G_f0_plus_I": float(np.linalg.norm(G_f0 + np.eye(dm.n_u))),
+        "P_mp_vs_riccati": float(np.linalg.norm(P_mp - ref.P) / np.linalg.norm(ref.P)),
+        "allocation_metric": N_alloc,
+    }
+    return FTCDesign(
+        dm=dm, dt=dt, params=p, reference=ref, Dp=Dp, G_e0=G_e0, G_m0=G_m0, G_f0=G_f0,
+        P_mp=P_mp, rho_map=np.linalg.solve(ref.R_d, sd.Gam_u.T @ P_mp), N_alloc=N_alloc,
+        yr_index=sensor_index(TRACKED), phi_ref2=_regressor_scale(dm, dt, p, ref, P_mp),
+        f_ref2=math.radians(1.0) ** 2, report=report)
+
+
+def _initial_gains(sd: SampledDesign,
+                   ref: ReferenceDesign) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``G_e(0)``, ``G_m(0)``, ``G_f(0)`` of Theorem 2 with ``A_pH = A_m`` (module docstring)."""
+    A_pH = ref.A_m
+    gpinv = np.linalg.pinv(sd.Gam_u)
+    return gpinv @ (sd.Phi - A_pH), gpinv @ (A_pH - sd.Phi), -gpinv @ sd.Gam_u
+
+
+def _lyapunov_metric(ref: ReferenceDesign) -> np.ndarray:
+    """``P_mp`` of the adaptive laws (Eqs. 22-25): the discrete Lyapunov solution of ``A_pH``
+    with the closed-loop stage cost ``Q + G'RG + NG + G'N'`` -- the LQR cost-to-go."""
+    G = ref.G
+    Q_cl = ref.Q_d + G.T @ ref.R_d @ G + ref.N_d @ G + G.T @ ref.N_d.T
+    return dlyap(ref.A_m, Q_cl)
+
+
+def _regressor_scale(dm: DesignModel, dt: float, p: FTCParams, ref: ReferenceDesign,
+                     P_mp: np.ndarray) -> float:
+    """``phi^2``: 10 % of the mean ``|x_m|_P^2`` of M under one second of the design gust."""
+    w = design_gust(dt, int(round(1.0 / dt)), dm.source.airspeed, p.reference.gust_w0,
+                    p.reference.gust_length)
+    xm = np.zeros(dm.n_p)
+    acc = 0.0
+    for wk in w:
+        xm = ref.A_m @ xm + ref.Gw[:, 0] * wk
+        acc += float(xm @ P_mp @ xm)
+    return max(0.01 * acc / w.size, 1e-30)
+
+
 class FTCController:
-    """The integrated adaptive reconfigurable controller; build it with :meth:`design`."""
+    """The integrated adaptive reconfigurable controller: M, the adaptive gains and the
+    integral states over a fixed :class:`FTCDesign`.
+
+    Build it with :meth:`design` (or from an :class:`FTCDesign`).
+
+    Parameters
+    ----------
+    designed : FTCDesign
+        The design (:func:`design_ftc`).
+    """
 
     name = "ftc"
     uses_observer = True
 
-    def __init__(self) -> None:  # pragma: no cover - use FTCController.design
-        raise TypeError("use FTCController.design(design_model, dt, params)")
+    def __init__(self, designed: FTCDesign) -> None:
+        if not isinstance(designed, FTCDesign):
+            raise ControllerError(f"designed must be an FTCDesign, got "
+                                  f"{type(designed).__name__}")
+        self.designed = designed
+        self.ref = ReferenceModel(designed.reference)
+        self._r = np.array([designed.params.theta_r, designed.params.alpha_r])
+        self.reset()
 
     @classmethod
     def design(cls, design_model: DesignModel, dt: float,
                params: FTCParams | None = None) -> FTCController:
-        """Design M, the initial gains of Theorem 2, ``P_mp`` and the allocation metric.
+        """Design (:func:`design_ftc`) and build the controller at its initial gains."""
+        return cls(design_ftc(design_model, dt, params))
 
-        Raises
-        ------
-        ControllerError
-            On bad arguments or a failed reference design.
-        """
-        if not isinstance(design_model, DesignModel):
-            raise ControllerError(f"design_model must be a DesignModel, got "
-                                  f"{type(design_model).__name__}")
-        params = FTCParams() if params is None else params
-        if not isinstance(params, FTCParams):
-            raise ControllerError(f"params must be FTCParams, got {type(params).__name__}")
-        self = object.__new__(cls)
-        dm = self.dm = design_model
-        dt = self.dt = check_dt(dt)
-        self.params = p = params
-        try:
-            self.ref = ReferenceModel.design(dm, dt, p.reference)
-            self.Dp, _ = dm.gust_reconstruction(p.sensor_std)
-        except DesignError as exc:
-            raise ControllerError(str(exc)) from None
-        sd = dm.sampled(dt)
-        G = self.ref.G
-        A_pH = self.ref.A_m
-        gpinv = np.linalg.pinv(sd.Gam_u)
-        self.G_e0 = gpinv @ (sd.Phi - A_pH)
-        self.G_m0 = gpinv @ (self.ref.A_m - sd.Phi)
-        self.G_f0 = -gpinv @ sd.Gam_u
-        ref = self.ref
-        Q_cl = ref.Q_d + G.T @ ref.R_d @ G + ref.N_d @ G + G.T @ ref.N_d.T
-        self.P_mp = dlyap(A_pH, Q_cl)
-        lyap_res = float(np.linalg.norm(self.P_mp - ref.P) / np.linalg.norm(ref.P))
-        self._rho_map = np.linalg.solve(self.ref.R_d, sd.Gam_u.T @ self.P_mp)
-        Nm = sd.Gam_f.T @ self.P_mp @ sd.Gam_f
-        self.N_alloc = 0.5 * (Nm + Nm.T)
-        self._r = np.array([p.theta_r, p.alpha_r])
-        self._yr_index = np.array([SENSOR_FIELDS.index(s) for s in TRACKED])
-        # Regressor normalisation: 10 % of the RMS state of M under the design gust.
-        V = float(dm.source.meta.get("flight_condition", {}).get("V", 241.4))
-        w = design_gust(dt, int(round(1.0 / dt)), V, p.reference.gust_w0,
-                        p.reference.gust_length)
-        xm = np.zeros(dm.n_p)
-        acc = 0.0
-        for wk in w:
-            xm = self.ref.A_m @ xm + self.ref.Gw[:, 0] * wk
-            acc += float(xm @ self.P_mp @ xm)
-        self.phi_ref2 = max(0.01 * acc / w.size, 1e-30)
-        self.f_ref2 = math.radians(1.0) ** 2
-        self.report = {
-            "reference": self.ref.summary(),
-            "G_e0_equals_minus_G": float(np.linalg.norm(self.G_e0 + G) / np.linalg.norm(G)),
-            "G_m0_equals_G": float(np.linalg.norm(self.G_m0 - G) / np.linalg.norm(G)),
-            "G_f0_plus_I": float(np.linalg.norm(self.G_f0 + np.eye(dm.n_u))),
-            "P_mp_vs_riccati": lyap_res,
-            "allocation_metric": self.N_alloc,
-        }
-        self.reset()
-        return self
+    @property
+    def report(self) -> dict[str, Any]:
+        """Design diagnostics (a shallow copy)."""
+        return dict(self.designed.report)
 
     # -- state ----------------------------------------------------------------------------------
     def reset(self) -> None:
         """Initial gains, M at trim, integral states zero."""
-        self.G_e = self.G_e0.copy()
-        self.G_m = self.G_m0.copy()
-        self.G_f = self.G_f0.copy()
-        self.G_d = np.zeros(self.dm.n_u)
-        self._x_c = np.zeros(self.dm.n_c)
-        self.u_prev = np.zeros(self.dm.n_u)
+        d = self.designed
+        self.G_e = d.G_e0.copy()
+        self.G_m = d.G_m0.copy()
+        self.G_f = d.G_f0.copy()
+        self.G_d = np.zeros(d.dm.n_u)
+        self._x_c = np.zeros(d.dm.n_c)
+        self.u_prev = np.zeros(d.dm.n_u)
         self.ref.reset()
         self.saturated = False
         self.w_hat = 0.0
-        self.rho = np.zeros(self.dm.n_u)
+        self.rho = np.zeros(d.dm.n_u)
 
     @property
     def x_c(self) -> np.ndarray:
@@ -284,19 +351,17 @@ class FTCController:
         ControllerError
             If either value is not finite.
         """
-        try:
-            self._r = as_vector("r", [theta_r, alpha_r], 2)
-        except DesignError as exc:
-            raise ControllerError(str(exc)) from None
+        self._r = checked_vector("r", [theta_r, alpha_r], 2, ControllerError)
 
     def gain_norms(self) -> dict[str, float]:
         """Frobenius norms of the gains and of their departures from the initial values."""
+        d = self.designed
         return {
             "G_e": float(np.linalg.norm(self.G_e)), "G_m": float(np.linalg.norm(self.G_m)),
             "G_f": float(np.linalg.norm(self.G_f)), "G_d": float(np.linalg.norm(self.G_d)),
-            "dG_e": float(np.linalg.norm(self.G_e - self.G_e0)),
-            "dG_m": float(np.linalg.norm(self.G_m - self.G_m0)),
-            "dG_f": float(np.linalg.norm(self.G_f - self.G_f0)),
+            "dG_e": float(np.linalg.norm(self.G_e - d.G_e0)),
+            "dG_m": float(np.linalg.norm(self.G_m - d.G_m0)),
+            "dG_f": float(np.linalg.norm(self.G_f - d.G_f0)),
         }
 
     # -- law ------------------------------------------------------------------------------------
@@ -307,9 +372,9 @@ class FTCController:
         the part of ``|fa_hat|`` beyond ``trust_f0`` (a surface that does not go where it is
         told is not trusted to cancel its own offset: the others do it).
         """
-        p = self.params
+        p = self.designed.params
         L = np.diag(l_hat)
-        N = self.N_alloc
+        N = self.designed.N_alloc
         excess = np.maximum(np.abs(fa_hat) - p.trust_f0, 0.0) / p.trust_f1
         ridge = np.diag(N) * (p.alloc_eps * (1.0 - l_hat) ** 2 + p.trust_gain * excess**2)
         return np.linalg.solve(L @ N @ L + np.diag(ridge), L @ N @ v)
@@ -332,30 +397,28 @@ class FTCController:
         ControllerError
             On missing observer inputs, wrong shapes or non-finite values.
         """
-        dm, p, dt = self.dm, self.params, self.dt
+        d = self.designed
+        dm, p, dt = d.dm, d.params, d.dt
         if x_hat is None or l_hat is None or fa_hat is None:
             raise ControllerError("the FTC controller needs x_hat, l_hat and fa_hat from the "
                                   "observer")
-        try:
-            y_all = as_vector("y_meas", y_meas, len(SENSOR_FIELDS))
-            x_hat = as_vector("x_hat", x_hat, dm.n_p)
-            l_hat = np.clip(as_vector("l_hat", l_hat, dm.n_u), 0.0, 1.0)
-            fa_hat = as_vector("fa_hat", fa_hat, dm.n_u)
-        except DesignError as exc:
-            raise ControllerError(str(exc)) from None
+        y_all = checked_vector("y_meas", y_meas, len(SENSOR_FIELDS), ControllerError)
+        x_hat = checked_vector("x_hat", x_hat, dm.n_p, ControllerError)
+        l_hat = np.clip(checked_vector("l_hat", l_hat, dm.n_u, ControllerError), 0.0, 1.0)
+        fa_hat = checked_vector("fa_hat", fa_hat, dm.n_u, ControllerError)
         y_s = dm.S_meas @ y_all
-        self.w_hat = w_hat = float((self.Dp @ (y_s - dm.C_s @ x_hat[dm.sx]))[0])
+        self.w_hat = w_hat = float((d.Dp @ (y_s - dm.C_s @ x_hat[dm.sx]))[0])
         x_m = self.ref.x_m
         e = x_m - x_hat
         f_m = (l_hat - 1.0) * self.u_prev
-        u_nom = (self.G_e @ e + self.G_m @ x_m + (self.G_f - self.G_f0) @ f_m + self.G_d)
+        u_nom = (self.G_e @ e + self.G_m @ x_m + (self.G_f - d.G_f0) @ f_m + self.G_d)
         u_free = self.allocate(l_hat, u_nom - fa_hat, fa_hat)
         u = np.clip(u_free, -p.u_max, p.u_max)
         self.saturated = bool(np.any(u != u_free))
         frozen = p.antiwindup and self.saturated
         if not frozen:
             self._adapt(e, x_m, f_m)
-            self._x_c = self._x_c + dt * (self._r - y_all[self._yr_index])
+            self._x_c = self._x_c + dt * (self._r - y_all[d.yr_index])
         theta_m, q_m, alpha_m = self.ref.outputs(w_hat)
         row = reference_row({"theta_m": theta_m, "q_m": q_m, "alpha_m": alpha_m,
                              "theta_r": self._r[0], "alpha_r": self._r[1],
@@ -365,8 +428,9 @@ class FTCController:
         return u, row
 
     def _adapt(self, e: np.ndarray, x_m: np.ndarray, f_m: np.ndarray) -> None:
-        p, dt = self.params, self.dt
-        rho = self._rho_map @ e
+        d = self.designed
+        p, dt = d.params, d.dt
+        rho = d.rho_map @ e
         self.rho = rho
         mag = float(np.linalg.norm(rho))
         if mag <= p.deadzone:
@@ -374,15 +438,15 @@ class FTCController:
         else:
             rho = rho * (1.0 - p.deadzone / mag)
         leak = dt * p.sigma
-        dG_e = (self.G_e - self.G_e0) * (1.0 - leak)
-        Pe, Px = self.P_mp @ e, self.P_mp @ x_m
-        dG_e += dt * p.gamma_e * np.outer(rho, Pe) / (self.phi_ref2 + float(e @ Pe))
-        dG_m = (self.G_m - self.G_m0) * (1.0 - leak)
-        dG_m += dt * p.gamma_m * np.outer(rho, Px) / (self.phi_ref2 + float(x_m @ Px))
-        dG_f = (self.G_f - self.G_f0) * (1.0 - leak)
-        dG_f += dt * p.gamma_f * np.outer(rho, f_m) / (self.f_ref2 + float(f_m @ f_m))
+        dG_e = (self.G_e - d.G_e0) * (1.0 - leak)
+        Pe, Px = d.P_mp @ e, d.P_mp @ x_m
+        dG_e += dt * p.gamma_e * np.outer(rho, Pe) / (d.phi_ref2 + float(e @ Pe))
+        dG_m = (self.G_m - d.G_m0) * (1.0 - leak)
+        dG_m += dt * p.gamma_m * np.outer(rho, Px) / (d.phi_ref2 + float(x_m @ Px))
+        dG_f = (self.G_f - d.G_f0) * (1.0 - leak)
+        dG_f += dt * p.gamma_f * np.outer(rho, f_m) / (d.f_ref2 + float(f_m @ f_m))
         G_d = self.G_d * (1.0 - leak) + dt * p.gamma_d * rho
-        self.G_e = self.G_e0 + _project(dG_e, p.radius * float(np.linalg.norm(self.G_e0)))
-        self.G_m = self.G_m0 + _project(dG_m, p.radius * float(np.linalg.norm(self.G_m0)))
-        self.G_f = self.G_f0 + _project(dG_f, 1.0)
+        self.G_e = d.G_e0 + _project(dG_e, p.radius * float(np.linalg.norm(d.G_e0)))
+        self.G_m = d.G_m0 + _project(dG_m, p.radius * float(np.linalg.norm(d.G_m0)))
+        self.G_f = d.G_f0 + _project(dG_f, 1.0)
         self.G_d = _project(G_d, p.u_max)

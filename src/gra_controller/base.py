@@ -1,13 +1,40 @@
-"""The interface every controller core offers, so the loop can swap FTC, SOF and OL."""
+"""The interface every controller core offers, so the loop can swap FTC, SOF and OL, and the
+checks and look-ups their designs share."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Protocol, runtime_checkable
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
-from gra_contract.topics import REFERENCE_FIELDS
+from gra_contract.config import setting
+from gra_contract.topics import REFERENCE_FIELDS, SENSOR_FIELDS
+from gra_design.linear import DesignError, as_vector
+
+#: Default command limit (rad): the surface stops.
+DEFAULT_U_MAX = math.radians(30.0)
+
+_P = TypeVar("_P")
+
+
+def command_limit() -> Any:
+    """The ``u_max`` field of a controller's parameters: the command limit (rad), > 0."""
+    return setting(DEFAULT_U_MAX, dim="angle", gt=0.0)
+
+
+def checked_vector(name: str, value: object, size: int, error: type[DesignError]) -> np.ndarray:
+    """:func:`gra_design.linear.as_vector`, raising the caller's own ``error``."""
+    try:
+        return as_vector(name, value, size)
+    except DesignError as exc:
+        raise error(str(exc)) from None
+
+
+def sensor_index(names: Iterable[str]) -> np.ndarray:
+    """Positions of the Table 3 sensors ``names`` in the contract's sensor vector."""
+    return np.array([SENSOR_FIELDS.index(s) for s in names])
 
 
 def reference_row(values: Mapping[str, float]) -> np.ndarray:

@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from gra_design.design_model import DesignModel
+from gra_contract.config import setting, validate
+from gra_controller.base import checked_vector
+from gra_design.design_model import DesignModel, checked_design_args
 from gra_design.linear import (
     DesignError,
-    as_vector,
-    check_dt,
     continuous_equivalent,
     decay_margin,
     dlqr,
@@ -48,6 +48,9 @@ class ReferenceError(DesignError):
 class ReferenceParams:
     """Weights (dimensionless) and scales (SI) of the reference LQR.
 
+    Each field's rule is in its :func:`~gra_contract.config.setting`, checked on construction
+    (scales also take unit strings, ``'1deg'``, ``'5kN*m'``).
+
     Parameters
     ----------
     w_theta, w_alpha, w_q, w_rbm, w_rtm, w_xc, w_u, w_rate : float
@@ -60,36 +63,27 @@ class ReferenceParams:
         Design gust amplitude (m/s) and wavelength (m) for the automatic load scales.
     """
 
-    w_theta: float = 1.0
-    w_alpha: float = 1.0
-    w_q: float = 0.1
-    w_rbm: float = 16.0
-    w_rtm: float = 2.0
-    w_xc: float = 0.3
-    w_u: float = 0.5
-    w_rate: float = 0.5
-    s_theta: float = math.radians(1.0)
-    s_alpha: float = math.radians(1.0)
-    s_q: float = math.radians(2.0)
-    s_xc: float = math.radians(0.5)
-    s_u: float = math.radians(5.0)
-    s_rate: float = math.radians(40.0)
-    s_rbm: float | None = None
-    s_rtm: float | None = None
-    gust_w0: float = 12.845
-    gust_length: float = 47.9
+    w_theta: float = setting(1.0, ge=0.0)
+    w_alpha: float = setting(1.0, ge=0.0)
+    w_q: float = setting(0.1, ge=0.0)
+    w_rbm: float = setting(16.0, ge=0.0)
+    w_rtm: float = setting(2.0, ge=0.0)
+    w_xc: float = setting(0.3, ge=0.0)
+    w_u: float = setting(0.5, ge=0.0)
+    w_rate: float = setting(0.5, ge=0.0)
+    s_theta: float = setting(math.radians(1.0), dim="angle", gt=0.0)
+    s_alpha: float = setting(math.radians(1.0), dim="angle", gt=0.0)
+    s_q: float = setting(math.radians(2.0), dim="angular_rate", gt=0.0)
+    s_xc: float = setting(math.radians(0.5), gt=0.0)
+    s_u: float = setting(math.radians(5.0), dim="angle", gt=0.0)
+    s_rate: float = setting(math.radians(40.0), dim="angular_rate", gt=0.0)
+    s_rbm: float | None = setting(None, dim="moment", gt=0.0)
+    s_rtm: float | None = setting(None, dim="moment", gt=0.0)
+    gust_w0: float = setting(12.845, dim="speed", gt=0.0)
+    gust_length: float = setting(47.9, dim="length", gt=0.0)
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            v = getattr(self, name)
-            if v is None and name in ("s_rbm", "s_rtm"):
-                continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ReferenceError(f"{name} must be a finite number, got {v!r}")
-            if name.startswith("w_") and v < 0.0:
-                raise ReferenceError(f"{name} must be >= 0, got {v!r}")
-            if not name.startswith("w_") and v <= 0.0:
-                raise ReferenceError(f"{name} must be > 0, got {v!r}")
+        validate(self, error=ReferenceError)
 
 
 def design_gust(dt: float, n: int, V: float, w0: float, length: float) -> np.ndarray:
@@ -104,7 +98,7 @@ def open_loop_peaks(dm: DesignModel, dt: float, names: tuple[str, ...], w0: floa
                     length: float, duration: float = 2.0) -> dict[str, float]:
     """Peak ``|output|`` of the open-loop aircraft (surfaces at trim) under the design gust."""
     sd = dm.sampled(dt)
-    V = float(dm.source.meta.get("flight_condition", {}).get("V", 241.4))
+    V = dm.source.airspeed
     n_steps = int(round(duration / dt))
     w = design_gust(dt, n_steps, V, w0, length)
     rows = [dm.output_map(nm) for nm in names]
@@ -118,98 +112,157 @@ def open_loop_peaks(dm: DesignModel, dt: float, names: tuple[str, ...], w0: floa
     return {nm: float(p) for nm, p in zip(names, peak, strict=True)}
 
 
-class ReferenceModel:
-    """The reference model "M"; build it with :meth:`design`.
+@dataclass(frozen=True, eq=False)
+class ReferenceDesign:
+    """The reference LQR (Eq. 4) and the closed loop "M" (Eq. 5), fixed for a run.
+
+    Built by :func:`design_reference`; :class:`ReferenceModel` steps it.
 
     Attributes
     ----------
+    dm : DesignModel
+    dt : float
+    params : ReferenceParams
     G : ndarray, shape (3, n_p)
         LQR gain ``u = G x_p`` (the paper's ``[G_x, G_c]``).
     P : ndarray
         Riccati solution (the LQR cost-to-go).
+    Q_d, R_d, N_d : ndarray
+        The sampled LQR weights (stage cost times ``dt``).
     A_m : ndarray
         Discrete closed loop ``Phi + Gam_u G`` (Eq. 5).
     A_m_continuous : ndarray
         ``A_p + B_p G`` of Eq. 5 in continuous time, for reference.
+    Gw, Gr : ndarray
+        Gust and command inputs of M.
+    outputs : dict
+        Output rows ``(c, d)`` of ``theta``, ``q``, ``alpha`` over ``x_p`` (``y = c x + d w``).
+    load_scales, open_loop_peaks : dict
+        The load scales used (N m) and the open-loop peaks under the design gust.
+    report : dict
+        Spectral radius, decay margin, eigenvalues, load scales, gain norm.
+    """
+
+    dm: DesignModel
+    dt: float
+    params: ReferenceParams
+    G: np.ndarray
+    P: np.ndarray
+    Q_d: np.ndarray
+    R_d: np.ndarray
+    N_d: np.ndarray
+    A_m: np.ndarray
+    A_m_continuous: np.ndarray
+    Gw: np.ndarray
+    Gr: np.ndarray
+    outputs: dict[str, tuple[np.ndarray, float]]
+    load_scales: dict[str, float]
+    open_loop_peaks: dict[str, float]
+    report: dict[str, Any]
+
+
+def design_reference(design_model: DesignModel, dt: float,
+                     params: ReferenceParams | None = None) -> ReferenceDesign:
+    """Solve the LQR of Eq. 4 on the sampled loop and build M (Eq. 5).
+
+    Raises
+    ------
+    ReferenceError
+        On bad arguments, or if the Riccati equation has no stabilising solution.
+    """
+    dm, dt, p = checked_design_args(design_model, dt, params, ReferenceParams, ReferenceError)
+    sd = dm.sampled(dt)
+    peaks = open_loop_peaks(dm, dt, ("rbm", "rtm"), p.gust_w0, p.gust_length)
+    s_rbm = p.s_rbm if p.s_rbm is not None else max(peaks["rbm"], 1e-9)
+    s_rtm = p.s_rtm if p.s_rtm is not None else max(peaks["rtm"], 1e-9)
+    Q, R, N = _lqr_weights(dm, p, s_rbm, s_rtm)
+    try:
+        G, P = dlqr(sd.Phi, sd.Gam_u, Q * dt, R * dt, N * dt)
+    except DesignError as exc:
+        raise ReferenceError(f"reference LQR: {exc}") from None
+    A_m = sd.Phi + sd.Gam_u @ G
+    eig = np.linalg.eigvals(A_m)
+    load_scales = {"rbm": s_rbm, "rtm": s_rtm}
+    report = {
+        "spectral_radius": spectral_radius(A_m),
+        "decay_margin_rad_s": decay_margin(eig, dt),
+        "eig_continuous_equivalent": continuous_equivalent(eig, dt),
+        "load_scales": dict(load_scales),
+        "open_loop_peaks": peaks,
+        "gain_norm": float(np.linalg.norm(G)),
+    }
+    return ReferenceDesign(
+        dm=dm, dt=dt, params=p, G=G, P=P, Q_d=Q * dt, R_d=R * dt, N_d=N * dt, A_m=A_m,
+        A_m_continuous=dm.A_p + dm.B_p @ G, Gw=sd.Gam_w, Gr=sd.Gam_r,
+        outputs={nm: dm.output_map(nm) for nm in ("theta", "q", "alpha")},
+        load_scales=load_scales, open_loop_peaks=peaks, report=report)
+
+
+def _lqr_weights(dm: DesignModel, p: ReferenceParams, s_rbm: float,
+                 s_rtm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stage-cost weights ``(Q, R, N)`` of Eq. 4 over ``(x_p, u)`` (module docstring): output
+    weighting, integral states, deflections and, with a servo, the deflection rate."""
+    npp, nu = dm.n_p, dm.n_u
+    Q = np.zeros((npp, npp))
+    for name, w, s in (("theta", p.w_theta, p.s_theta), ("alpha", p.w_alpha, p.s_alpha),
+                       ("q", p.w_q, p.s_q), ("rbm", p.w_rbm, s_rbm),
+                       ("rtm", p.w_rtm, s_rtm)):
+        c, _ = dm.output_map(name)
+        Q += w * np.outer(c, c) / s**2
+    Q[dm.sc, dm.sc] += p.w_xc / p.s_xc**2 * np.eye(dm.n_c)
+    R = p.w_u / p.s_u**2 * np.eye(nu)
+    N = np.zeros((npp, nu))
+    if dm.servo is not None:
+        wa2 = dm.servo.omega**2 * p.w_rate / p.s_rate**2
+        Q[dm.sa, dm.sa] += (p.w_u / p.s_u**2 + wa2) * np.eye(dm.n_a)
+        R += wa2 * np.eye(nu)
+        N[dm.sa] = -wa2 * np.eye(nu)
+    return Q, R, N
+
+
+class ReferenceModel:
+    """The reference model "M" (Eq. 5) stepped over a fixed :class:`ReferenceDesign`.
+
+    Build it with :meth:`design` (or from a :class:`ReferenceDesign`).
+
+    Parameters
+    ----------
+    designed : ReferenceDesign
+        The LQR and closed loop (:func:`design_reference`).
+
+    Attributes
+    ----------
     x_m : ndarray
         Current state of M.
     """
 
-    def __init__(self) -> None:  # pragma: no cover - use ReferenceModel.design
-        raise TypeError("use ReferenceModel.design(design_model, dt, params)")
+    def __init__(self, designed: ReferenceDesign) -> None:
+        if not isinstance(designed, ReferenceDesign):
+            raise ReferenceError(f"designed must be a ReferenceDesign, got "
+                                 f"{type(designed).__name__}")
+        self.designed = designed
+        self.reset()
 
     @classmethod
     def design(cls, design_model: DesignModel, dt: float,
                params: ReferenceParams | None = None) -> ReferenceModel:
-        """Solve the LQR of Eq. 4 and build M (Eq. 5).
+        """Design (:func:`design_reference`) and build M at the trim."""
+        return cls(design_reference(design_model, dt, params))
 
-        Raises
-        ------
-        ReferenceError
-            On bad arguments, or if the Riccati equation has no stabilising solution.
-        """
-        if not isinstance(design_model, DesignModel):
-            raise ReferenceError(f"design_model must be a DesignModel, got "
-                                 f"{type(design_model).__name__}")
-        params = ReferenceParams() if params is None else params
-        if not isinstance(params, ReferenceParams):
-            raise ReferenceError(f"params must be ReferenceParams, got {type(params).__name__}")
-        self = object.__new__(cls)
-        dm = self.dm = design_model
-        self.dt = dt = check_dt(dt)
-        self.params = p = params
-        sd = self.sampled = dm.sampled(dt)
-        peaks = open_loop_peaks(dm, dt, ("rbm", "rtm"), p.gust_w0, p.gust_length)
-        s_rbm = p.s_rbm if p.s_rbm is not None else max(peaks["rbm"], 1e-9)
-        s_rtm = p.s_rtm if p.s_rtm is not None else max(peaks["rtm"], 1e-9)
-        self.load_scales = {"rbm": s_rbm, "rtm": s_rtm}
-        self.open_loop_peaks = peaks
-        npp, nu = dm.n_p, dm.n_u
-        Q = np.zeros((npp, npp))
-        for name, w, s in (("theta", p.w_theta, p.s_theta), ("alpha", p.w_alpha, p.s_alpha),
-                           ("q", p.w_q, p.s_q), ("rbm", p.w_rbm, s_rbm),
-                           ("rtm", p.w_rtm, s_rtm)):
-            c, _ = dm.output_map(name)
-            Q += w * np.outer(c, c) / s**2
-        Q[dm.sc, dm.sc] += p.w_xc / p.s_xc**2 * np.eye(dm.n_c)
-        R = p.w_u / p.s_u**2 * np.eye(nu)
-        N = np.zeros((npp, nu))
-        if dm.servo is not None:
-            wa2 = dm.servo.omega**2 * p.w_rate / p.s_rate**2
-            Q[dm.sa, dm.sa] += (p.w_u / p.s_u**2 + wa2) * np.eye(dm.n_a)
-            R += wa2 * np.eye(nu)
-            N[dm.sa] = -wa2 * np.eye(nu)
-        try:
-            G, P = dlqr(sd.Phi, sd.Gam_u, Q * dt, R * dt, N * dt)
-        except DesignError as exc:
-            raise ReferenceError(f"reference LQR: {exc}") from None
-        self.Q_d, self.R_d, self.N_d = Q * dt, R * dt, N * dt
-        self.G, self.P = G, P
-        self.A_m = sd.Phi + sd.Gam_u @ G
-        self.A_m_continuous = dm.A_p + dm.B_p @ G
-        self.Gw, self.Gr = sd.Gam_w, sd.Gam_r
-        self._out = {nm: dm.output_map(nm) for nm in ("theta", "q", "alpha")}
-        eig = np.linalg.eigvals(self.A_m)
-        self.report = {
-            "spectral_radius": spectral_radius(self.A_m),
-            "decay_margin_rad_s": decay_margin(eig, dt),
-            "eig_continuous_equivalent": continuous_equivalent(eig, dt),
-            "load_scales": dict(self.load_scales),
-            "open_loop_peaks": peaks,
-            "gain_norm": float(np.linalg.norm(G)),
-        }
-        self.reset()
-        return self
+    @property
+    def report(self) -> dict[str, Any]:
+        """Design diagnostics (a shallow copy)."""
+        return dict(self.designed.report)
 
     def reset(self) -> None:
         """M back to trim."""
-        self.x_m = np.zeros(self.dm.n_p)
+        self.x_m = np.zeros(self.designed.dm.n_p)
 
     def outputs(self, w_hat: float) -> tuple[float, float, float]:
         """``(theta_m, q_m, alpha_m)`` of the current state (Eq. 5, ``y_m = C_m x_m + D_g w``)."""
         vals = []
         for nm in ("theta", "q", "alpha"):
-            c, d = self._out[nm]
+            c, d = self.designed.outputs[nm]
             vals.append(float(c @ self.x_m + d * w_hat))
         return vals[0], vals[1], vals[2]
 
@@ -225,13 +278,7 @@ class ReferenceModel:
         """
         if not math.isfinite(w_hat):
             raise ReferenceError(f"w_hat must be finite, got {w_hat!r}")
-        try:
-            r = as_vector("r", r, self.dm.n_c)
-        except DesignError as exc:
-            raise ReferenceError(str(exc)) from None
-        self.x_m = self.A_m @ self.x_m + self.Gw[:, 0] * w_hat + self.Gr @ r
+        d = self.designed
+        r = checked_vector("r", r, d.dm.n_c, ReferenceError)
+        self.x_m = d.A_m @ self.x_m + d.Gw[:, 0] * w_hat + d.Gr @ r
         return self.x_m.copy()
-
-    def summary(self) -> dict[str, Any]:
-        """Plain-data report."""
-        return dict(self.report)

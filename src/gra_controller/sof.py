@@ -39,10 +39,17 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import minimize
 
+from gra_contract.config import load, setting, validate
 from gra_contract.topics import SENSOR_FIELDS
-from gra_controller.base import StaticLaw, reference_row_without_model
-from gra_design.design_model import DesignModel
-from gra_design.linear import DesignError, as_vector, check_dt, spectral_radius
+from gra_controller.base import (
+    StaticLaw,
+    checked_vector,
+    command_limit,
+    reference_row_without_model,
+    sensor_index,
+)
+from gra_design.design_model import DesignModel, checked_design_args
+from gra_design.linear import DesignError, spectral_radius
 
 SOF_VERSION = "sof-h2-1"
 _STABILITY_TOL = 1e-6  # rad/s
@@ -57,6 +64,9 @@ class SOFError(DesignError):
 @dataclass(frozen=True)
 class SOFParams:
     """Parameters of the SOF design (SI units).
+
+    Each field's rule is in its :func:`~gra_contract.config.setting`, checked on construction
+    (angles, rates and lengths also take unit strings, ``'5deg'``).
 
     Parameters
     ----------
@@ -80,60 +90,40 @@ class SOFParams:
         Read and write the cache.
     """
 
-    sensors: tuple[str, ...] = DEFAULT_SENSORS
-    w_rbm: float = 1.0
-    w_rtm: float = 0.3
-    w_theta: float = 1.0
-    w_u: float = 0.05
-    w_rate: float = 0.05
-    s_theta: float = math.radians(1.0)
-    s_u: float = math.radians(5.0)
-    s_rate: float = math.radians(40.0)
-    gust_length: float = 15.0
-    discount: float = 0.05
-    max_iter: int = 150
-    u_max: float = math.radians(30.0)
+    sensors: tuple[str, ...] = setting(DEFAULT_SENSORS, choices=SENSOR_FIELDS)
+    w_rbm: float = setting(1.0, ge=0.0)
+    w_rtm: float = setting(0.3, ge=0.0)
+    w_theta: float = setting(1.0, ge=0.0)
+    w_u: float = setting(0.05, ge=0.0)
+    w_rate: float = setting(0.05, ge=0.0)
+    s_theta: float = setting(math.radians(1.0), dim="angle", gt=0.0)
+    s_u: float = setting(math.radians(5.0), dim="angle", gt=0.0)
+    s_rate: float = setting(math.radians(40.0), dim="angular_rate", gt=0.0)
+    gust_length: float = setting(15.0, dim="length", gt=0.0)
+    discount: float = setting(0.05, gt=0.0)
+    max_iter: int = setting(150, ge=1)
+    u_max: float = command_limit()
     cache_dir: str | None = None
     use_cache: bool = True
 
     def __post_init__(self) -> None:
-        sensors = tuple(str(s) for s in self.sensors)
-        unknown = [s for s in sensors if s not in SENSOR_FIELDS]
-        if unknown:
-            raise SOFError(f"sensors: unknown {unknown} (Table 3: {list(SENSOR_FIELDS)})")
-        if "alpha_nose" not in sensors:
-            raise SOFError(f"sensors must include the nose vane 'alpha_nose', got {list(sensors)}")
-        if len(set(sensors)) != len(sensors):
-            raise SOFError(f"sensors repeat a name: {list(sensors)}")
-        object.__setattr__(self, "sensors", sensors)
-        for name in ("w_rbm", "w_rtm", "w_theta", "w_u", "w_rate"):
-            _check(name, getattr(self, name), positive=False)
-        for name in ("s_theta", "s_u", "s_rate", "gust_length", "discount", "u_max"):
-            _check(name, getattr(self, name), positive=True)
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or \
-                self.max_iter < 1:
-            raise SOFError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        validate(self, error=SOFError)
+        if "alpha_nose" not in self.sensors:
+            raise SOFError(f"sensors: must include the nose vane 'alpha_nose', got "
+                           f"{list(self.sensors)}")
+        if len(set(self.sensors)) != len(self.sensors):
+            raise SOFError(f"sensors: a name repeats: {list(self.sensors)}")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> SOFParams:
-        """Build from a plain mapping; unknown keys raise :class:`SOFError`."""
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise SOFError(f"sof: unknown key(s) {unknown} (known: {sorted(known)})")
-        kw = dict(values)
-        if "sensors" in kw:
-            kw["sensors"] = tuple(kw["sensors"])
-        return cls(**kw)
+        """Build from a plain mapping (a scenario's ``controller.sof`` section).
 
-
-def _check(name: str, v: object, *, positive: bool) -> None:
-    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-    if ok:
-        ok = v > 0.0 if positive else v >= 0.0  # type: ignore[operator]
-    if not ok:
-        raise SOFError(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, "
-                       f"got {v!r}")
+        Raises
+        ------
+        SOFError
+            On an unknown key or a bad value.
+        """
+        return load(cls, values, "controller.sof", error=SOFError)
 
 
 def cache_root(override: str | None = None) -> Path:
@@ -185,203 +175,257 @@ class _Problem:
         return J, grad.ravel()
 
 
-class SOFController(StaticLaw):
-    """The SOF baseline; build it with :meth:`design`.
+@dataclass(frozen=True, eq=False)
+class SOFDesign:
+    """The tuned SOF gain, fixed for a run; built by :func:`design_sof`.
 
     Attributes
     ----------
+    dm : DesignModel
+    dt : float
+    params : SOFParams
     K : ndarray, shape (3, len(sensors))
         The gain.
+    index : ndarray of int
+        Positions of ``params.sensors`` in the sensor vector.
     report : dict
         Costs at ``K = 0`` and at ``K``, iterations, closed-loop decay rates, cache use.
     """
 
+    dm: DesignModel
+    dt: float
+    params: SOFParams
+    K: np.ndarray
+    index: np.ndarray
+    report: dict[str, Any]
+
+
+def design_sof(design_model: DesignModel, dt: float,
+               params: SOFParams | None = None) -> SOFDesign:
+    """Tune ``K`` (or load it from the cache).
+
+    Raises
+    ------
+    SOFError
+        On bad arguments, or if no stabilising gain better than ``K = 0`` was found, or the
+        gain does not stabilise the sampled loop.
+    """
+    dm, dt, p = checked_design_args(design_model, dt, params, SOFParams, SOFError)
+    prob = _problem(dm, p)
+    path = cache_root(p.cache_dir) / f"sof-{_cache_key(prob, p)}.npz"
+    hit = _load(path, prob.shape) if p.use_cache else None
+    if hit is None:
+        K, info = _optimise(prob, p.max_iter)
+        if p.use_cache:
+            _save(path, K, info)
+    else:
+        K, info = hit
+    rho_sampled = _sampled_radius(dm, dt, p.sensors, K)
+    A_cl, _ = prob.closed(K)
+    report = {
+        **info, "cache_hit": hit is not None, "cache_file": str(path),
+        "closed_loop_decay_rad_s": float(-np.max(np.linalg.eigvals(A_cl).real)),
+        "sampled_spectral_radius": rho_sampled, "sensors": list(p.sensors),
+    }
+    return SOFDesign(dm=dm, dt=dt, params=p, K=K, index=sensor_index(p.sensors),
+                     report=report)
+
+
+# -- the H2 problem -----------------------------------------------------------------------------
+def _dryden(tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dryden vertical shaping filter ``(A_g, E_g, c_g)`` of unit sigma and time constant
+    ``tau = L / V``: ``H(s) = sqrt(tau/pi) (1 + sqrt(3) tau s) / (tau s + 1)^2``."""
+    Ag = np.array([[0.0, 1.0], [-1.0 / tau**2, -2.0 / tau]])
+    Eg = np.array([[0.0], [1.0]])
+    kg = math.sqrt(tau / math.pi) / tau**2
+    cg = kg * np.array([1.0, math.sqrt(3.0) * tau])
+    return Ag, Eg, cg
+
+
+def _problem(dm: DesignModel, p: SOFParams) -> _Problem:
+    """The H2 problem over ``[x; delta; g]`` (module docstring)."""
+    if dm.servo is None:
+        raise SOFError("the SOF design needs the servo in the design model (rates are "
+                       "penalised through it); build the DesignModel with servo=")
+    n, nu = dm.n_x, dm.n_u
+    wa = dm.servo.omega
+    Ag, Eg, cg = _dryden(p.gust_length / dm.source.airspeed)
+    N = n + nu + 2
+    A0 = np.zeros((N, N))
+    A0[:n, :n] = dm.A
+    A0[:n, n : n + nu] = dm.B
+    A0[:n, n + nu :] = dm.Bg @ cg[None, :]
+    A0[n : n + nu, n : n + nu] = -wa * np.eye(nu)
+    A0[n + nu :, n + nu :] = Ag
+    B0 = np.zeros((N, nu))
+    B0[n : n + nu] = wa * np.eye(nu)
+    E = np.zeros((N, 1))
+    E[n + nu :] = Eg
+
+    def out_row(name: str) -> np.ndarray:
+        c, d = dm.output_map(name)
+        row = np.zeros(N)
+        row[:n] = c[dm.sx]
+        row[n + nu :] = d * cg
+        return row
+
+    C0 = np.vstack([out_row(s) for s in p.sensors])
+    loads = np.vstack([out_row("rbm"), out_row("rtm")])
+    # Open-loop RMS (discounted, K = 0) of the loads (their cost scales) and of the
+    # sensors (the optimiser works on K diag(rms_y) / s_u, entries of order one).
+    As0 = A0 - p.discount * np.eye(N)
+    W0 = solve_continuous_lyapunov(As0, -E @ E.T)
+    rms = np.sqrt(np.maximum(np.diag(loads @ W0 @ loads.T), 1e-300))
+    rms_y = np.sqrt(np.maximum(np.diag(C0 @ W0 @ C0.T), 1e-300))
+    Cz0, Dzu = _cost_rows(p, loads, rms, out_row("theta"), n, nu, wa)
+    prob = _Problem(A0, B0, C0, E, Cz0, Dzu, p.discount, (nu, len(p.sensors)))
+    prob.info["load_rms_open_loop"] = rms.tolist()
+    prob.k_scale = np.tile(p.s_u / rms_y, (nu, 1))
+    return prob
+
+
+def _cost_rows(p: SOFParams, loads: np.ndarray, rms: np.ndarray, theta_row: np.ndarray,
+               n: int, nu: int, wa: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(C_z0, D_zu)`` of ``z``: the scaled loads and pitch, then per surface its deflection
+    and its rate ``w_a (u - delta)``."""
+    N = loads.shape[1]
+    rows, drows = [], []
+    for row, w, s in ((loads[0], p.w_rbm, rms[0]), (loads[1], p.w_rtm, rms[1]),
+                      (theta_row, p.w_theta, p.s_theta)):
+        rows.append(math.sqrt(w) / s * row)
+        drows.append(np.zeros(nu))
+    for i in range(nu):
+        r_u = np.zeros(N)
+        r_u[n + i] = math.sqrt(p.w_u) / p.s_u
+        rows.append(r_u)
+        drows.append(np.zeros(nu))
+        r_r = np.zeros(N)
+        r_r[n + i] = -math.sqrt(p.w_rate) * wa / p.s_rate
+        rows.append(r_r)
+        d_r = np.zeros(nu)
+        d_r[i] = math.sqrt(p.w_rate) * wa / p.s_rate
+        drows.append(d_r)
+    return np.vstack(rows), np.vstack(drows)
+
+
+def _optimise(prob: _Problem, max_iter: int) -> tuple[np.ndarray, dict[str, Any]]:
+    """BFGS on the scaled gain from ``K = 0``; the gain and the tuning record."""
+    ks = prob.k_scale.ravel()
+    x0 = np.zeros(ks.size)
+    J0, _ = prob.cost_grad(x0)
+    if not J0 < 1e30:
+        raise SOFError("open loop is not stable with the discount; raise discount")
+    scale = 1.0 / J0
+
+    def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
+        J, g = prob.cost_grad(z * ks)
+        return J * scale, g * ks * scale
+
+    # BFGS rather than L-BFGS-B: the latter's first unit step lands outside the stability
+    # region and it then stops at K = 0; BFGS's line search backs off from the barrier.
+    res = minimize(fun, x0, jac=True, method="BFGS",
+                   options={"maxiter": max_iter, "gtol": 1e-6})
+    K = (res.x * ks).reshape(prob.shape)
+    J, _ = prob.cost_grad(K.ravel())
+    if not J < J0:
+        raise SOFError(f"SOF tuning found no gain better than K = 0 (J = {J:.4g}, "
+                       f"J0 = {J0:.4g}): {res.message}")
+    info = {"cost_K0": J0, "cost": J, "cost_ratio": J / J0, "iterations": int(res.nit),
+            "evaluations": prob.evaluations, "optimiser_message": str(res.message),
+            **prob.info}
+    return K, info
+
+
+def _sampled_radius(dm: DesignModel, dt: float, sensors: tuple[str, ...],
+                    K: np.ndarray) -> float:
+    """Spectral radius of the sampled loop (plant ZOH, servo, ``u = K y``), which the gain
+    must also stabilise."""
+    sd = dm.sampled(dt)
+    m = dm.n_x + dm.n_a
+    Cy = np.vstack([dm.output_map(s)[0][:m] for s in sensors])
+    rho = spectral_radius(sd.Phi[:m, :m] + sd.Gam_u[:m] @ K @ Cy)
+    if not rho < 1.0:
+        raise SOFError(f"SOF gain does not stabilise the sampled loop at dt={dt:g} "
+                       f"(spectral radius {rho:.6f})")
+    return rho
+
+
+# -- cache ------------------------------------------------------------------------------------
+def _cache_key(prob: _Problem, params: SOFParams) -> str:
+    """Hash of the problem matrices, the tuning parameters and :data:`SOF_VERSION`."""
+    h = hashlib.sha256()
+    for arr in (prob.A0, prob.B0, prob.C0, prob.E, prob.Cz0, prob.Dzu):
+        h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+        h.update(str(arr.shape).encode())
+    p = {k: v for k, v in asdict(params).items() if k not in ("cache_dir", "use_cache")}
+    h.update(json.dumps({"params": p, "version": SOF_VERSION}, sort_keys=True,
+                        default=str).encode())
+    return h.hexdigest()[:24]
+
+
+def _load(path: Path, shape: tuple[int, int]) -> tuple[np.ndarray, dict[str, Any]] | None:
+    """The cached ``(K, info)``, or ``None`` if missing, unreadable or of the wrong shape."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            K = np.array(data["K"], dtype=float)
+            info = json.loads(str(data["info"]))
+    except (OSError, KeyError, ValueError):
+        return None
+    if K.shape != shape or not np.all(np.isfinite(K)):
+        return None
+    return K, info
+
+
+def _save(path: Path, K: np.ndarray, info: dict[str, Any]) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, K=K, info=np.array(json.dumps(info, default=float)))
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only cache only costs a re-optimisation next time
+
+
+class SOFController(StaticLaw):
+    """The SOF baseline ``u = clip(K y_sub)`` over a fixed :class:`SOFDesign`.
+
+    Build it with :meth:`design` (or from an :class:`SOFDesign`).
+
+    Parameters
+    ----------
+    designed : SOFDesign
+        The tuned gain (:func:`design_sof`).
+    """
+
     name = "sof"
 
-    def __init__(self) -> None:  # pragma: no cover - use SOFController.design
-        raise TypeError("use SOFController.design(design_model, dt, params)")
+    def __init__(self, designed: SOFDesign) -> None:
+        if not isinstance(designed, SOFDesign):
+            raise SOFError(f"designed must be an SOFDesign, got {type(designed).__name__}")
+        self.designed = designed
+        self._row = reference_row_without_model()
 
     @classmethod
     def design(cls, design_model: DesignModel, dt: float,
                params: SOFParams | None = None) -> SOFController:
-        """Tune ``K`` (or load it from the cache).
+        """Tune (:func:`design_sof`) and build the controller."""
+        return cls(design_sof(design_model, dt, params))
 
-        Raises
-        ------
-        SOFError
-            On bad arguments, or if no stabilising gain better than ``K = 0`` was found, or the
-            gain does not stabilise the sampled loop.
-        """
-        if not isinstance(design_model, DesignModel):
-            raise SOFError(f"design_model must be a DesignModel, got "
-                           f"{type(design_model).__name__}")
-        params = SOFParams() if params is None else params
-        if not isinstance(params, SOFParams):
-            raise SOFError(f"params must be SOFParams, got {type(params).__name__}")
-        self = object.__new__(cls)
-        self.dm, self.dt, self.params = design_model, check_dt(dt), params
-        self._index = np.array([SENSOR_FIELDS.index(s) for s in params.sensors])
-        prob = self._problem()
-        key = self._cache_key(prob)
-        path = cache_root(params.cache_dir) / f"sof-{key}.npz"
-        K, info = (self._load(path, prob) if params.use_cache else None), {}
-        cached = K is not None
-        if K is None:
-            K, info = self._optimise(prob)
-            if params.use_cache:
-                self._save(path, K, info)
-        else:
-            info = self._cached_info
-        self.K = K
-        self._check_sampled()
-        A_cl, _ = prob.closed(K)
-        self.report = {
-            **info, "cache_hit": cached, "cache_file": str(path),
-            "closed_loop_decay_rad_s": float(-np.max(np.linalg.eigvals(A_cl).real)),
-            "sampled_spectral_radius": self._rho_sampled, "sensors": list(params.sensors),
-        }
-        self._row = reference_row_without_model()
-        return self
+    @property
+    def K(self) -> np.ndarray:
+        """The gain, shape ``(3, len(sensors))``."""
+        return self.designed.K
 
-    # -- the H2 problem ---------------------------------------------------------------------
-    def _problem(self) -> _Problem:
-        dm, p = self.dm, self.params
-        if dm.servo is None:
-            raise SOFError("the SOF design needs the servo in the design model (rates are "
-                           "penalised through it); build the DesignModel with servo=")
-        n, nu = dm.n_x, dm.n_u
-        wa = dm.servo.omega
-        V = float(dm.source.meta.get("flight_condition", {}).get("V", 241.4))
-        tau = p.gust_length / V
-        # Dryden vertical: H(s) = sqrt(tau/pi) (1 + sqrt(3) tau s) / (tau s + 1)^2, unit sigma.
-        Ag = np.array([[0.0, 1.0], [-1.0 / tau**2, -2.0 / tau]])
-        Eg = np.array([[0.0], [1.0]])
-        kg = math.sqrt(tau / math.pi) / tau**2
-        cg = kg * np.array([1.0, math.sqrt(3.0) * tau])
-        N = n + nu + 2
-        A0 = np.zeros((N, N))
-        A0[:n, :n] = dm.A
-        A0[:n, n : n + nu] = dm.B
-        A0[:n, n + nu :] = dm.Bg @ cg[None, :]
-        A0[n : n + nu, n : n + nu] = -wa * np.eye(nu)
-        A0[n + nu :, n + nu :] = Ag
-        B0 = np.zeros((N, nu))
-        B0[n : n + nu] = wa * np.eye(nu)
-        E = np.zeros((N, 1))
-        E[n + nu :] = Eg
-
-        def out_row(name: str) -> np.ndarray:
-            c, d = dm.output_map(name)
-            row = np.zeros(N)
-            row[:n] = c[dm.sx]
-            row[n + nu :] = d * cg
-            return row
-
-        C0 = np.vstack([out_row(s) for s in p.sensors])
-        loads = np.vstack([out_row("rbm"), out_row("rtm")])
-        # Open-loop RMS (discounted, K = 0) of the loads (their cost scales) and of the
-        # sensors (the optimiser works on K diag(rms_y) / s_u, entries of order one).
-        As0 = A0 - p.discount * np.eye(N)
-        W0 = solve_continuous_lyapunov(As0, -E @ E.T)
-        rms = np.sqrt(np.maximum(np.diag(loads @ W0 @ loads.T), 1e-300))
-        rms_y = np.sqrt(np.maximum(np.diag(C0 @ W0 @ C0.T), 1e-300))
-        rows, drows = [], []
-        for row, w, s in ((loads[0], p.w_rbm, rms[0]), (loads[1], p.w_rtm, rms[1]),
-                          (out_row("theta"), p.w_theta, p.s_theta)):
-            rows.append(math.sqrt(w) / s * row)
-            drows.append(np.zeros(nu))
-        for i in range(nu):
-            r_u = np.zeros(N)
-            r_u[n + i] = math.sqrt(p.w_u) / p.s_u
-            rows.append(r_u)
-            drows.append(np.zeros(nu))
-            r_r = np.zeros(N)
-            r_r[n + i] = -math.sqrt(p.w_rate) * wa / p.s_rate
-            rows.append(r_r)
-            d_r = np.zeros(nu)
-            d_r[i] = math.sqrt(p.w_rate) * wa / p.s_rate
-            drows.append(d_r)
-        prob = _Problem(A0, B0, C0, E, np.vstack(rows), np.vstack(drows), p.discount,
-                        (nu, len(p.sensors)))
-        prob.info["load_rms_open_loop"] = rms.tolist()
-        prob.k_scale = np.tile(p.s_u / rms_y, (nu, 1))
-        return prob
-
-    def _optimise(self, prob: _Problem) -> tuple[np.ndarray, dict[str, Any]]:
-        ks = prob.k_scale.ravel()
-        x0 = np.zeros(ks.size)
-        J0, _ = prob.cost_grad(x0)
-        if not J0 < 1e30:
-            raise SOFError("open loop is not stable with the discount; raise discount")
-        scale = 1.0 / J0
-
-        def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
-            J, g = prob.cost_grad(z * ks)
-            return J * scale, g * ks * scale
-
-        # BFGS rather than L-BFGS-B: the latter's first unit step lands outside the stability
-        # region and it then stops at K = 0; BFGS's line search backs off from the barrier.
-        res = minimize(fun, x0, jac=True, method="BFGS",
-                       options={"maxiter": self.params.max_iter, "gtol": 1e-6})
-        K = (res.x * ks).reshape(prob.shape)
-        J, _ = prob.cost_grad(K.ravel())
-        if not J < J0:
-            raise SOFError(f"SOF tuning found no gain better than K = 0 (J = {J:.4g}, "
-                           f"J0 = {J0:.4g}): {res.message}")
-        info = {"cost_K0": J0, "cost": J, "cost_ratio": J / J0, "iterations": int(res.nit),
-                "evaluations": prob.evaluations, "optimiser_message": str(res.message),
-                **prob.info}
-        return K, info
+    @property
+    def report(self) -> dict[str, Any]:
+        """Design diagnostics (a shallow copy)."""
+        return dict(self.designed.report)
 
     def cost(self, K: np.ndarray) -> float:
         """H2 cost ``J(K)`` of this design problem (``inf`` if unstable), for checks."""
-        prob = self._problem()
+        prob = _problem(self.designed.dm, self.designed.params)
         J, _ = prob.cost_grad(np.asarray(K, dtype=float).ravel())
         return math.inf if J >= 1e30 else J
-
-    def _check_sampled(self) -> None:
-        """The gain must also stabilise the sampled loop (plant ZOH, servo, u = K y)."""
-        dm = self.dm
-        sd = dm.sampled(self.dt)
-        m = dm.n_x + dm.n_a
-        Cy = np.vstack([dm.output_map(s)[0][:m] for s in self.params.sensors])
-        A = sd.Phi[:m, :m] + sd.Gam_u[:m] @ self.K @ Cy
-        self._rho_sampled = spectral_radius(A)
-        if not self._rho_sampled < 1.0:
-            raise SOFError(f"SOF gain does not stabilise the sampled loop at dt={self.dt} "
-                           f"(spectral radius {self._rho_sampled:.6f})")
-
-    # -- cache ------------------------------------------------------------------------------
-    def _cache_key(self, prob: _Problem) -> str:
-        h = hashlib.sha256()
-        for arr in (prob.A0, prob.B0, prob.C0, prob.E, prob.Cz0, prob.Dzu):
-            h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
-            h.update(str(arr.shape).encode())
-        p = {k: v for k, v in asdict(self.params).items() if k not in ("cache_dir", "use_cache")}
-        h.update(json.dumps({"params": p, "version": SOF_VERSION}, sort_keys=True,
-                            default=str).encode())
-        return h.hexdigest()[:24]
-
-    def _load(self, path: Path, prob: _Problem) -> np.ndarray | None:
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                K = np.array(data["K"], dtype=float)
-                info = json.loads(str(data["info"]))
-        except (OSError, KeyError, ValueError):
-            return None
-        if K.shape != prob.shape or not np.all(np.isfinite(K)):
-            return None
-        self._cached_info = info
-        return K
-
-    def _save(self, path: Path, K: np.ndarray, info: dict[str, Any]) -> None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
-            np.savez(tmp, K=K, info=np.array(json.dumps(info, default=float)))
-            os.replace(tmp, path)
-        except OSError:
-            pass  # a read-only cache only costs a re-optimisation next time
 
     # -- run --------------------------------------------------------------------------------
     def step(
@@ -399,9 +443,7 @@ class SOFController(StaticLaw):
         SOFError
             If ``y_meas`` does not have 10 finite entries.
         """
-        try:
-            y = as_vector("y_meas", y_meas, len(SENSOR_FIELDS))
-        except DesignError as exc:
-            raise SOFError(str(exc)) from None
-        u = np.clip(self.K @ y[self._index], -self.params.u_max, self.params.u_max)
+        d = self.designed
+        y = checked_vector("y_meas", y_meas, len(SENSOR_FIELDS), SOFError)
+        u = np.clip(d.K @ y[d.index], -d.params.u_max, d.params.u_max)
         return u, self._row.copy()

@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -554,3 +554,27 @@ def design_model_for(scenario: Scenario, nominal: StateSpaceModel) -> DesignMode
 def sensor_std(scenario: Scenario) -> dict[str, float]:
     """The scenario's sensor-noise standard deviations by sensor name (design weights)."""
     return dict(zip(SENSOR_FIELDS, scenario.noise_std, strict=True))
+
+
+_P = TypeVar("_P")
+
+
+def checked_design_args(design_model: object, dt: object, params: _P | None,
+                        params_type: type[_P],
+                        error: type[DesignError]) -> tuple[DesignModel, float, _P]:
+    """The arguments every controller design starts from: the design model, the step and the
+    parameters (``params_type()`` when ``None``).
+
+    Raises
+    ------
+    error
+        If ``design_model`` is not a :class:`DesignModel` or ``params`` not a ``params_type``.
+    DesignError
+        If ``dt`` is not a positive finite step (:func:`gra_design.linear.check_dt`).
+    """
+    if not isinstance(design_model, DesignModel):
+        raise error(f"design_model must be a DesignModel, got {type(design_model).__name__}")
+    params = params_type() if params is None else params
+    if not isinstance(params, params_type):
+        raise error(f"params must be {params_type.__name__}, got {type(params).__name__}")
+    return design_model, check_dt(dt), params

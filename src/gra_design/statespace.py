@@ -19,13 +19,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
 
 from gra_contract.topics import LOAD_FIELDS, SENSOR_FIELDS, SURFACES
+from gra_design.linear import zoh
 
 #: The first outputs, in this order: Table 3's ten sensors, then the wing-root loads.  The
 #: inputs are the contract's surfaces, in its order.
 REQUIRED_OUTPUTS: tuple[str, ...] = SENSOR_FIELDS + LOAD_FIELDS
+#: The paper's airspeed (Table 2, m/s).
+TABLE2_AIRSPEED = 241.4
 
 
 class ModelError(ValueError):
@@ -171,6 +173,14 @@ class StateSpaceModel:
 
     # -- sizes and lookups ------------------------------------------------------------------
     @property
+    def airspeed(self) -> float:
+        """True airspeed (m/s) of the model's flight condition: the gust's convection speed.
+
+        Table 2's 241.4 m/s when the model's metadata has no flight condition (users' matrices).
+        """
+        return float(self.meta.get("flight_condition", {}).get("V", TABLE2_AIRSPEED))
+
+    @property
     def n_states(self) -> int:
         return self.A.shape[0]
 
@@ -212,15 +222,11 @@ class StateSpaceModel:
         dt = float(dt)
         if not np.isfinite(dt) or dt <= 0.0:
             raise ValueError(f"dt must be a positive finite time step in seconds, got {dt!r}")
-        n, m = self.n_states, self.n_inputs
-        M = np.zeros((n + m + 1, n + m + 1))
-        M[:n, :n] = self.A
-        M[:n, n : n + m] = self.B
-        M[:n, n + m :] = self.Bg
-        E = expm(M * dt)
+        m = self.n_inputs
+        # The gust is one more held input of the same exponential, so u and w_g share it.
+        Ad, inputs = zoh(self.A, np.hstack([self.B, self.Bg]), dt)
         return DiscreteModel(
-            Ad=E[:n, :n], Bd=E[:n, n : n + m], Bgd=E[:n, n + m :], C=self.C.copy(),
-            Dg=self.Dg.copy(), dt=dt,
+            Ad=Ad, Bd=inputs[:, :m], Bgd=inputs[:, m:], C=self.C.copy(), Dg=self.Dg.copy(), dt=dt,
         )
 
     # -- persistence ------------------------------------------------------------------------

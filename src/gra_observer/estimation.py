@@ -52,6 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gra_contract.config import setting, validate
 from gra_design.linear import DesignError
 
 
@@ -59,21 +60,12 @@ class EstimationError(DesignError):
     """A fault-estimation parameter or input is invalid; the message names it."""
 
 
-def _rates(name: str, value: object) -> tuple[float, float, float]:
-    try:
-        vals = tuple(float(v) for v in np.asarray(value, dtype=float).ravel())
-    except (TypeError, ValueError):
-        vals = ()
-    if len(vals) == 1:
-        vals = vals * 3
-    if len(vals) != 3 or not all(math.isfinite(v) and v >= 0.0 for v in vals):
-        raise EstimationError(f"{name} must be one or three finite rates >= 0, got {value!r}")
-    return vals  # type: ignore[return-value]
-
-
 @dataclass(frozen=True)
 class FaultEstimatorParams:
     """Rates and safeguards of the fault estimation laws (SI units).
+
+    Each field's rule is in its :func:`~gra_contract.config.setting`, checked on construction
+    (angles also take unit strings, ``'0.5deg'``).
 
     Parameters
     ----------
@@ -91,25 +83,16 @@ class FaultEstimatorParams:
         Bound of ``|f_hat|`` and ``|d_hat|`` (rad), > 0: the surface stops.
     """
 
-    alpha: tuple[float, float, float] = (2.0, 2.0, 2.0)
-    beta: tuple[float, float, float] = (6.0, 6.0, 6.0)
-    sigma_l: float = 0.003
-    sigma_f: float = 0.01
-    deadzone: float = 1.0
-    u_ref: float = math.radians(0.5)
-    f_max: float = math.radians(30.0)
+    alpha: tuple[float, float, float] = setting((2.0, 2.0, 2.0), ge=0.0, broadcast=True)
+    beta: tuple[float, float, float] = setting((6.0, 6.0, 6.0), ge=0.0, broadcast=True)
+    sigma_l: float = setting(0.003, ge=0.0)
+    sigma_f: float = setting(0.01, ge=0.0)
+    deadzone: float = setting(1.0, ge=0.0)
+    u_ref: float = setting(math.radians(0.5), dim="angle", gt=0.0)
+    f_max: float = setting(math.radians(30.0), dim="angle", gt=0.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "alpha", _rates("alpha", self.alpha))
-        object.__setattr__(self, "beta", _rates("beta", self.beta))
-        for name, positive in (("sigma_l", False), ("sigma_f", False), ("deadzone", False),
-                               ("u_ref", True), ("f_max", True)):
-            v = getattr(self, name)
-            ok = (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                  and (v > 0 if positive else v >= 0))
-            if not ok:
-                raise EstimationError(f"{name} must be a finite number "
-                                      f"{'> 0' if positive else '>= 0'}, got {v!r}")
+        validate(self, error=EstimationError)
 
 
 class FaultSplitter:

@@ -39,16 +39,17 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from gra_contract.config import load, setting, validate
+from gra_contract.topics import SENSOR_FIELDS
 from gra_design.actuator import servo_step
-from gra_design.design_model import DesignModel
+from gra_design.design_model import DesignModel, SampledDesign, checked_design_args
 from gra_design.linear import (
     DesignError,
-    check_dt,
     continuous_equivalent,
     decay_margin,
     dlyap,
@@ -68,6 +69,9 @@ class ObserverError(DesignError):
 @dataclass(frozen=True)
 class ObserverParams:
     """Design parameters of :class:`AdaptiveUIO` (SI units).
+
+    Each field's rule is in its :func:`~gra_contract.config.setting`, checked on construction
+    (angles and speeds also take unit strings, ``'0.05deg'``).
 
     Parameters
     ----------
@@ -94,230 +98,324 @@ class ObserverParams:
         ``False`` freezes the fault estimates at healthy (plain UIO).
     """
 
-    sensor_std: Mapping[str, float] | None = None
-    decay_margin: float = 2.0
-    input_std: float = math.radians(0.05)
-    fault_rate: float = math.radians(2.0)
-    gust_std: float = 0.1
-    state_floor: float = 1e-12
-    gust_decoupling: str = "output"
+    sensor_std: Mapping[str, float] | None = setting(None, ge=0.0, keys=SENSOR_FIELDS)
+    decay_margin: float = setting(2.0, gt=0.0)
+    input_std: float = setting(math.radians(0.05), dim="angle", gt=0.0)
+    fault_rate: float = setting(math.radians(2.0), gt=0.0)
+    gust_std: float = setting(0.1, dim="speed", gt=0.0)
+    state_floor: float = setting(1e-12, gt=0.0)
+    gust_decoupling: str = setting("output", choices=_MODES)
     estimation: FaultEstimatorParams = field(default_factory=FaultEstimatorParams)
     adapt: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("decay_margin", "input_std", "fault_rate", "gust_std", "state_floor"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                    and v > 0.0):
-                raise ObserverError(f"{name} must be a positive finite number, got {v!r}")
-        if self.gust_decoupling not in _MODES:
-            raise ObserverError(f"gust_decoupling must be one of {list(_MODES)}, got "
-                                f"{self.gust_decoupling!r}")
-        if not isinstance(self.estimation, FaultEstimatorParams):
-            raise ObserverError(f"estimation must be FaultEstimatorParams, got "
-                                f"{type(self.estimation).__name__}")
+        validate(self, error=ObserverError)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> ObserverParams:
-        """Build from a plain mapping (e.g. a scenario's ``observer`` section).
+        """Build from a plain mapping (a scenario's ``observer`` section, ``estimation`` nested).
 
         Raises
         ------
         ObserverError
             On an unknown key (the message lists the known ones) or a bad value.
         """
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ObserverError(f"observer: unknown key(s) {unknown} (known: {sorted(known)})")
-        kw = dict(values)
-        est = kw.get("estimation")
-        if isinstance(est, Mapping):
-            try:
-                kw["estimation"] = FaultEstimatorParams(**est)
-            except TypeError as exc:
-                raise ObserverError(f"observer.estimation: {exc}") from None
-        return cls(**kw)
+        return load(cls, values, "observer", error=ObserverError)
 
 
-class AdaptiveUIO:
-    """The adaptive UIO; build it with :meth:`design`, then call :meth:`step` once per step.
+@dataclass(frozen=True, eq=False)
+class ObserverDesign:
+    """The designed observer of Eqs. 7-10 and the fault gain of Eq. 21, fixed for a run.
+
+    Built by :func:`design_observer`; :class:`AdaptiveUIO` steps it.
 
     Attributes
     ----------
+    dm : DesignModel
+        The design plant (Eq. 6).
+    dt : float
+        Step (s).
+    params : ObserverParams
+        What it was designed with.
+    matrices : ObserverMatrices
+        ``F_o, H_o, J_o, K_o`` of Eqs. 7-10 and the sampled augmented plant they act on.
+    T, Dp : ndarray
+        Gust-free output combinations and the gust reconstruction ``D_g^+``.
+    Gamma_d : ndarray
+        Gain of the Eq. 21 form ``d_hat[k] = d_hat[k-1] + Gamma_d e_y[k]``.
+    d_std : ndarray, shape (3,)
+        Standard deviation of ``d_hat`` due to sensor noise alone (rad).
     report : dict
-        Read-only design diagnostics (eigenvalues, margins, matching and decoupling residuals,
-        rank checks, condition numbers, noise levels of the fault estimates).
+        Eigenvalues, margins, matching and decoupling residuals, rank checks, condition
+        numbers, noise levels of the fault estimates.
     """
 
-    def __init__(self) -> None:  # pragma: no cover - use AdaptiveUIO.design
-        raise TypeError("use AdaptiveUIO.design(design_model, dt, params)")
+    dm: DesignModel
+    dt: float
+    params: ObserverParams
+    matrices: ObserverMatrices
+    T: np.ndarray
+    Dp: np.ndarray
+    Gamma_d: np.ndarray
+    d_std: np.ndarray
+    report: dict[str, Any]
 
-    # -- design -------------------------------------------------------------------------------
-    @classmethod
-    def design(
-        cls, design_model: DesignModel, dt: float, params: ObserverParams | None = None
-    ) -> AdaptiveUIO:
-        """Design the observer matrices and the fault estimator.
 
-        Raises
-        ------
-        ObserverError
-            If the gust-free pair is not detectable with the requested margin, the matching
-            conditions (Eqs. 8-10) fail beyond ``MATCH_TOL`` (relative), the exact decoupling
-            fails, or the faults are invisible (``J_o B_f`` rank deficient).
-        """
-        if not isinstance(design_model, DesignModel):
-            raise ObserverError(f"design_model must be a DesignModel, got "
-                                f"{type(design_model).__name__}")
-        params = ObserverParams() if params is None else params
-        if not isinstance(params, ObserverParams):
-            raise ObserverError(f"params must be ObserverParams, got {type(params).__name__}")
-        self = object.__new__(cls)
-        self.dm, self.dt, self.params = design_model, check_dt(dt), params
-        self._design()
+class _GustSplit(NamedTuple):
+    """How the gust is kept out of the error (module docstring, Eq. 11)."""
+
+    use_output: bool
+    R: np.ndarray  # sensor noise covariance
+    Dp: np.ndarray  # w_hat = Dp (y_s - C_s x_hat)
+    T: np.ndarray  # gust-free output combinations, T D_g = 0
+    A_t: np.ndarray  # plant with the reconstructed gust fed back
+
+
+class ObserverMatrices(NamedTuple):
+    """The observer matrices of Eqs. 7-10 on the sampled augmented plant.
+
+    ``F, H, J, K = K1 + K2`` are ``F_o, H_o, J_o, K_o``; ``A_o, B_o, C_o, D_o, Bw_o`` the sampled
+    augmented plant (``B_o`` the fault direction, ``Bw_o`` the gust's); ``JB = J_o B_f`` the
+    fault input of Eq. 7.
+    """
+
+    F: np.ndarray
+    H: np.ndarray
+    J: np.ndarray
+    K: np.ndarray
+    K1: np.ndarray
+    K2: np.ndarray
+    A_o: np.ndarray
+    B_o: np.ndarray
+    C_o: np.ndarray
+    D_o: np.ndarray
+    Bw_o: np.ndarray
+    JB: np.ndarray
+
+
+def design_observer(design_model: DesignModel, dt: float,
+                    params: ObserverParams | None = None) -> ObserverDesign:
+    """Design the observer matrices (Eqs. 7-10) and the fault gain (Eqs. 20-21).
+
+    Raises
+    ------
+    ObserverError
+        If the gust-free pair is not detectable with the requested margin, the matching
+        conditions (Eqs. 8-10) fail beyond ``MATCH_TOL`` (relative), the exact decoupling
+        fails, or the faults are invisible (``J_o B_f`` rank deficient).
+    """
+    dm, dt, prm = checked_design_args(design_model, dt, params, ObserverParams, ObserverError)
+    sd = dm.sampled(dt)
+    split = _gust_split(dm, sd, prm)
+    C_t = split.T @ dm.C_s
+    M_x, M_d, innov_cond = _kalman(split.A_t, C_t, sd.Bd, sd.Bgd, prm, dt)
+    eq7 = _eq7(dm, sd, split, M_x)
+    match = _matching(eq7)
+    coupling = _gust_coupling(eq7, split.use_output)
+    sv = _fault_visibility(eq7.JB[: dm.n_x])
+    # d_hat from the a-posteriori error: nu = (I - C_t M_x)^-1 e_y (a-priori innovation).
+    Gamma_d = M_d @ np.linalg.inv(np.eye(C_t.shape[0]) - C_t @ M_x)
+    eig_E, d_std = _fault_error(dm, sd, split, eq7, M_x, M_d, C_t)
+    report = {
+        "dt": dt,
+        "gust_decoupling": "output" if split.use_output else "none",
+        "measured": list(dm.measured),
+        **_spectra(eq7.F[: dm.n_x, : dm.n_x], eq7.F, eig_E, split, prm, dt),
+        "matching": match,
+        "gust_coupling_rel": coupling,
+        "paper_route": _paper_route(dm, eq7.C_o, eq7.D_o),
+        "JoBf_singular_values": sv,
+        "JoBf_condition": float(sv.max() / sv.min()),
+        "kalman_innovation_condition": innov_cond,
+        "d_hat_noise_std_rad": d_std,
+    }
+    return ObserverDesign(dm=dm, dt=dt, params=prm, matrices=eq7, T=split.T, Dp=split.Dp,
+                          Gamma_d=Gamma_d, d_std=d_std, report=report)
+
+
+def _gust_split(dm: DesignModel, sd: SampledDesign, prm: ObserverParams) -> _GustSplit:
+    """Gust decoupling (Eq. 11 in full): reconstruct the gust from the nose vane and keep only
+    gust-free output combinations, or (``'none'``) treat the gust as process noise."""
+    try:
+        R = dm.noise_cov(prm.sensor_std)
+        Dp, T = dm.gust_reconstruction(prm.sensor_std)
+    except DesignError as exc:
+        raise ObserverError(str(exc)) from None
+    use_output = prm.gust_decoupling == "output" and np.any(dm.Dg_s != 0.0)
+    if use_output:
+        A_t = sd.Ad - sd.Bgd @ Dp @ dm.C_s
+    else:
+        Dp = np.zeros((1, dm.n_y))
+        T = np.linalg.cholesky(np.linalg.inv(R)).T
+        A_t = sd.Ad
+    return _GustSplit(bool(use_output), R, Dp, T, A_t)
+
+
+def _kalman(A_t: np.ndarray, C_t: np.ndarray, Bd: np.ndarray, Bgd: np.ndarray,
+            prm: ObserverParams, dt: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Current-estimator gains ``(M_x, M_d)`` of the gust-free pair augmented with ``d`` (a
+    random walk per surface), every mode inside ``exp(-margin dt)``; and the condition number
+    of the innovation covariance."""
+    gust_var = prm.gust_std**2
+    n, nu = Bd.shape
+    Az = np.block([[A_t, Bd], [np.zeros((nu, n)), np.eye(nu)]])
+    Cz = np.hstack([C_t, np.zeros((C_t.shape[0], nu))])
+    Bz = np.vstack([Bd, np.zeros((nu, nu))])
+    Qx = prm.input_std**2 * Bd @ Bd.T + gust_var * Bgd @ Bgd.T
+    Q = prm.input_std**2 * Bz @ Bz.T
+    Q[:n, :n] += gust_var * Bgd @ Bgd.T + prm.state_floor * np.diag(np.diag(Qx) + 1e-300)
+    Q[n:, n:] += prm.fault_rate**2 * dt * np.eye(nu)
+    rho = math.exp(-prm.decay_margin * dt)
+    R = np.eye(C_t.shape[0])
+    try:
+        P = solve_discrete_are(Az.T / rho, Cz.T, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ObserverError(f"observer Riccati equation failed (gust-free pair not "
+                            f"detectable with margin {prm.decay_margin:g} rad/s?): "
+                            f"{exc}") from None
+    Mz = P @ Cz.T @ np.linalg.inv(Cz @ P @ Cz.T + R)
+    return Mz[:n], Mz[n:], float(np.linalg.cond(Cz @ P @ Cz.T + R))
+
+
+def _eq7(dm: DesignModel, sd: SampledDesign, split: _GustSplit,
+         M_x: np.ndarray) -> ObserverMatrices:
+    """``H_o``, ``J_o`` (Eq. 10), ``K_o1``, ``F_o`` (Eq. 8), ``K_o2`` (Eq. 9) over
+    ``x_p = [x; u_h; x_c]`` and ``y_o = [y_s; u_h; x_c]``."""
+    n, ny, nk, npp = dm.n_x, dm.n_y, dm.n_a + dm.n_c, dm.n_p
+    C_o, D_o = dm.C_o, dm.D_o
+    A_o = sd.Phi.copy()
+    A_o[:n, n : n + dm.n_a] = 0.0  # the servo output is the observer's input, not a state
+    B_o, Bw_o = sd.Gam_f, sd.Gam_w
+    Dp_o = np.hstack([split.Dp, np.zeros((1, nk))])
+    H = np.zeros((npp, ny + nk))
+    H[:n, :ny] = M_x @ split.T
+    H[n:, ny:] = np.eye(nk)
+    J = np.eye(npp) - H @ C_o  # Eq. 10
+    K1 = J @ Bw_o @ Dp_o
+    F = J @ A_o - K1 @ C_o  # Eq. 8
+    K2 = F @ H  # Eq. 9
+    return ObserverMatrices(F, H, J, K1 + K2, K1, K2, A_o, B_o, C_o, D_o, Bw_o, J @ B_o)
+
+
+def _matching(m: ObserverMatrices) -> dict[str, float]:
+    """Relative residuals of the matching conditions Eqs. 8-10, each checked."""
+    eye = np.eye(m.F.shape[0])
+    match = {
+        "eq8": _rel(m.A_o - m.H @ m.C_o @ m.A_o - m.K1 @ m.C_o - m.F, m.A_o),
+        "eq9": _rel(m.F @ m.H - m.K2, m.F @ m.H),
+        "eq10": _rel(eye - m.H @ m.C_o - m.J, eye),
+    }
+    for key, val in match.items():
+        if not val <= MATCH_TOL:
+            raise ObserverError(f"matching condition {key} violated: relative residual "
+                                f"{val:.3e} > {MATCH_TOL:g}")
+    return match
+
+
+def _gust_coupling(m: ObserverMatrices, use_output: bool) -> dict[str, float]:
+    """The gust terms of Eq. 11, ``J_o B_w - K_o D_g`` and ``H_o D_g``, relative to ``B_w``;
+    with the exact decoupling both must vanish."""
+    bw_norm = np.linalg.norm(m.Bw_o)
+    coupling = {
+        "JBw_minus_KoDg": float(np.linalg.norm(m.J @ m.Bw_o - m.K @ m.D_o) / bw_norm),
+        "HoDg": float(np.linalg.norm(m.H @ m.D_o) / bw_norm),
+    }
+    if use_output and max(coupling.values()) > 1e-8:
+        raise ObserverError(f"exact gust decoupling failed: residuals {coupling}")
+    return coupling
+
+
+def _fault_visibility(JBx: np.ndarray) -> np.ndarray:
+    """Singular values of ``J_o B_f`` (physical rows): Eq. 13 sees a fault only through them."""
+    sv = np.linalg.svd(JBx, compute_uv=False)
+    if sv.min() <= 1e-9 * sv.max():
+        raise ObserverError(f"J_o B_f loses rank (singular values {sv.tolist()}): the "
+                            "faults would be invisible to the estimator")
+    return sv
+
+
+def _fault_error(dm: DesignModel, sd: SampledDesign, split: _GustSplit, m: ObserverMatrices,
+                 M_x: np.ndarray, M_d: np.ndarray,
+                 C_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of the coupled state / deflection-error dynamics (posterior form, Eqs. 13
+    and 21) with ``e = [x - x_hat; d - d_hat]``, and the noise they pass to ``d_hat``."""
+    n, nu = dm.n_x, dm.n_u
+    Fx, JBx = m.F[:n, :n], m.JB[:n]
+    E = np.block([[Fx, JBx], [-M_d @ C_t @ split.A_t, np.eye(nu) - M_d @ C_t @ sd.Bd]])
+    Bv = -np.vstack([M_x, M_d]) @ split.T
+    Sig = dlyap(E.T, Bv @ split.R @ Bv.T)  # covariance: E Sig E' + Bv R Bv'
+    d_std = np.sqrt(np.clip(np.diag(Sig)[n:], 0.0, None))
+    return np.linalg.eigvals(E), d_std
+
+
+def _spectra(Fx: np.ndarray, F: np.ndarray, eig_E: np.ndarray, split: _GustSplit,
+             prm: ObserverParams, dt: float) -> dict[str, Any]:
+    """Eigenvalues and decay margins of the report: ``F_o`` is Schur (Eq. 8, Theorem 1)."""
+    eig_phys = np.linalg.eigvals(Fx)
+    return {
+        "eig_F": np.linalg.eigvals(F),
+        "eig_F_physical_continuous": continuous_equivalent(eig_phys, dt),
+        "spectral_radius_F": spectral_radius(F),
+        "decay_margin_F_rad_s": decay_margin(eig_phys, dt),
+        "decay_margin_state_fault_rad_s": decay_margin(eig_E, dt),
+        "requested_margin_rad_s": prm.decay_margin,
+        "unstable_gust_zero_dynamics_rad_s": sorted(
+            float(v) for v in continuous_equivalent(np.linalg.eigvals(split.A_t), dt).real
+            if v > 1e-9) if split.use_output else [],
+    }
+
+
+def _paper_route(dm: DesignModel, C_o: np.ndarray, D_o: np.ndarray) -> dict[str, Any]:
+    """The paper's decoupling ``(I - H_o C_p) B_w = 0`` with ``H_o = B_w (C_p B_w)^+``, for
+    comparison only (module docstring)."""
+    CB = C_o @ dm.B_w
+    Hs = dm.B_w @ np.linalg.pinv(CB)
+    return {
+        "rank_CpBw": int(np.linalg.matrix_rank(CB)),
+        "rank_Bw": int(np.linalg.matrix_rank(dm.B_w)),
+        "rank_condition_holds": bool(
+            np.linalg.matrix_rank(CB) == np.linalg.matrix_rank(dm.B_w)),
+        "JBw_rel": _rel((np.eye(dm.n_p) - Hs @ C_o) @ dm.B_w, dm.B_w),
+        "HoDg_rel": _rel(Hs @ D_o, dm.B_w),
+    }
+
+
+class AdaptiveUIO:
+    """The adaptive UIO: the state of Eq. 7 and of the fault estimators over a fixed design.
+
+    Build it with :meth:`design` (or from an :class:`ObserverDesign`), then call :meth:`step`
+    once per step.
+
+    Parameters
+    ----------
+    designed : ObserverDesign
+        The matrices and gains (:func:`design_observer`).
+    """
+
+    def __init__(self, designed: ObserverDesign) -> None:
+        if not isinstance(designed, ObserverDesign):
+            raise ObserverError(f"designed must be an ObserverDesign, got "
+                                f"{type(designed).__name__}")
+        self.designed = designed
+        self.splitter = FaultSplitter(designed.params.estimation, designed.d_std, designed.dt)
         self.reset()
-        return self
 
-    def _kalman(self, A_t: np.ndarray, C_t: np.ndarray, Bd: np.ndarray, Bgd: np.ndarray,
-                gust_var: float) -> tuple[np.ndarray, np.ndarray]:
-        """Current-estimator gains ``(M_x, M_d)`` of the pair augmented with ``d``."""
-        prm, dt = self.params, self.dt
-        n, nu = Bd.shape
-        Az = np.block([[A_t, Bd], [np.zeros((nu, n)), np.eye(nu)]])
-        Cz = np.hstack([C_t, np.zeros((C_t.shape[0], nu))])
-        Bz = np.vstack([Bd, np.zeros((nu, nu))])
-        Qx = prm.input_std**2 * Bd @ Bd.T + gust_var * Bgd @ Bgd.T
-        Q = prm.input_std**2 * Bz @ Bz.T
-        Q[:n, :n] += gust_var * Bgd @ Bgd.T + prm.state_floor * np.diag(np.diag(Qx) + 1e-300)
-        Q[n:, n:] += prm.fault_rate**2 * dt * np.eye(nu)
-        rho = math.exp(-prm.decay_margin * dt)
-        R = np.eye(C_t.shape[0])
-        try:
-            P = solve_discrete_are(Az.T / rho, Cz.T, Q, R)
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            raise ObserverError(f"observer Riccati equation failed (gust-free pair not "
-                                f"detectable with margin {prm.decay_margin} rad/s?): "
-                                f"{exc}") from None
-        Mz = P @ Cz.T @ np.linalg.inv(Cz @ P @ Cz.T + R)
-        self._innov_cond = float(np.linalg.cond(Cz @ P @ Cz.T + R))
-        return Mz[:n], Mz[n:]
-
-    def _design(self) -> None:
-        dm, dt, prm = self.dm, self.dt, self.params
-        sd = dm.sampled(dt)
-        n, ny, nu, nk = dm.n_x, dm.n_y, dm.n_u, dm.n_a + dm.n_c
-        try:
-            R = dm.noise_cov(prm.sensor_std)
-            Dp, T = dm.gust_reconstruction(prm.sensor_std)
-        except DesignError as exc:
-            raise ObserverError(str(exc)) from None
-        use_output = prm.gust_decoupling == "output" and np.any(dm.Dg_s != 0.0)
-        if use_output:
-            A_t = sd.Ad - sd.Bgd @ Dp @ dm.C_s
-        else:
-            Dp = np.zeros((1, ny))
-            T = np.linalg.cholesky(np.linalg.inv(R)).T
-            A_t = sd.Ad
-        C_t = T @ dm.C_s
-        M_x, M_d = self._kalman(A_t, C_t, sd.Bd, sd.Bgd, prm.gust_std**2)
-
-        # Augmented matrices over x_p = [x; u_h; x_c] and y_o = [y_s; u_h; x_c].
-        npp = dm.n_p
-        C_o, D_o = dm.C_o, dm.D_o
-        A_o = sd.Phi.copy()
-        A_o[:n, n : n + dm.n_a] = 0.0  # the servo output is the observer's input, not a state
-        B_o, Bw_o = sd.Gam_f, sd.Gam_w
-        Dp_o = np.hstack([Dp, np.zeros((1, nk))])
-        H = np.zeros((npp, ny + nk))
-        H[:n, :ny] = M_x @ T
-        H[n:, ny:] = np.eye(nk)
-        J = np.eye(npp) - H @ C_o  # Eq. 10
-        K1 = J @ Bw_o @ Dp_o
-        F = J @ A_o - K1 @ C_o  # Eq. 8
-        K2 = F @ H  # Eq. 9
-        K = K1 + K2
-        self.F, self.H, self.J, self.K, self.K1, self.K2 = F, H, J, K, K1, K2
-        self.A_o, self.B_o, self.C_o, self.D_o, self.Bw_o = A_o, B_o, C_o, D_o, Bw_o
-        self.T, self.Dp = T, Dp
-        self._JB = J @ B_o
-        # d_hat from the a-posteriori error: nu = (I - C_t M_x)^-1 e_y (a-priori innovation).
-        self.Gamma_d = M_d @ np.linalg.inv(np.eye(C_t.shape[0]) - C_t @ M_x)
-        self._C_t = C_t
-
-        match = {
-            "eq8": _rel(A_o - H @ C_o @ A_o - K1 @ C_o - F, A_o),
-            "eq9": _rel(F @ H - K2, F @ H),
-            "eq10": _rel(np.eye(npp) - H @ C_o - J, np.eye(npp)),
-        }
-        for key, val in match.items():
-            if not val <= MATCH_TOL:
-                raise ObserverError(f"matching condition {key} violated: relative residual "
-                                    f"{val:.3e} > {MATCH_TOL}")
-        bw_norm = np.linalg.norm(Bw_o)
-        coupling = {
-            "JBw_minus_KoDg": float(np.linalg.norm(J @ Bw_o - K @ D_o) / bw_norm),
-            "HoDg": float(np.linalg.norm(H @ D_o) / bw_norm),
-        }
-        if use_output and max(coupling.values()) > 1e-8:
-            raise ObserverError(f"exact gust decoupling failed: residuals {coupling}")
-        sv = np.linalg.svd(self._JB[:n], compute_uv=False)
-        if sv.min() <= 1e-9 * sv.max():
-            raise ObserverError(f"J_o B_f loses rank (singular values {sv.tolist()}): the "
-                                "faults would be invisible to the estimator")
-
-        # Coupled error dynamics of state and deflection error (posterior form) and the noise
-        # they pass to d_hat: e = [x - x_hat; d - d_hat].
-        Fx, JBx = F[:n, :n], self._JB[:n]
-        E = np.block([[Fx, JBx], [-M_d @ C_t @ A_t, np.eye(nu) - M_d @ C_t @ sd.Bd]])
-        Bv = -np.vstack([M_x, M_d]) @ T
-        Sig = dlyap(E.T, Bv @ R @ Bv.T)  # covariance: E Sig E' + Bv R Bv'
-        d_std = np.sqrt(np.clip(np.diag(Sig)[n:], 0.0, None))
-        self.splitter = FaultSplitter(prm.estimation, d_std, dt)
-        eig_E = np.linalg.eigvals(E)
-
-        CB = C_o @ dm.B_w
-        Hs = dm.B_w @ np.linalg.pinv(CB)
-        eig_phys = np.linalg.eigvals(Fx)
-        self._report = {
-            "dt": dt,
-            "gust_decoupling": "output" if use_output else "none",
-            "measured": list(dm.measured),
-            "eig_F": np.linalg.eigvals(F),
-            "eig_F_physical_continuous": continuous_equivalent(eig_phys, dt),
-            "spectral_radius_F": spectral_radius(F),
-            "decay_margin_F_rad_s": decay_margin(eig_phys, dt),
-            "decay_margin_state_fault_rad_s": decay_margin(eig_E, dt),
-            "requested_margin_rad_s": prm.decay_margin,
-            "unstable_gust_zero_dynamics_rad_s": sorted(
-                float(v) for v in continuous_equivalent(np.linalg.eigvals(A_t), dt).real
-                if v > 1e-9) if use_output else [],
-            "matching": match,
-            "gust_coupling_rel": coupling,
-            "paper_route": {
-                "rank_CpBw": int(np.linalg.matrix_rank(CB)),
-                "rank_Bw": int(np.linalg.matrix_rank(dm.B_w)),
-                "rank_condition_holds": bool(
-                    np.linalg.matrix_rank(CB) == np.linalg.matrix_rank(dm.B_w)),
-                "JBw_rel": _rel((np.eye(npp) - Hs @ C_o) @ dm.B_w, dm.B_w),
-                "HoDg_rel": _rel(Hs @ D_o, dm.B_w),
-            },
-            "JoBf_singular_values": sv,
-            "JoBf_condition": float(sv.max() / sv.min()),
-            "kalman_innovation_condition": self._innov_cond,
-            "d_hat_noise_std_rad": d_std,
-        }
+    @classmethod
+    def design(cls, design_model: DesignModel, dt: float,
+               params: ObserverParams | None = None) -> AdaptiveUIO:
+        """Design (:func:`design_observer`) and build the observer at the trim."""
+        return cls(design_observer(design_model, dt, params))
 
     # -- run ------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the trim: zero state estimate, healthy fault estimates, servo at rest."""
-        nu = self.dm.n_u
-        self.x_o = np.zeros(self.dm.n_p)
-        self.x_hat = np.zeros(self.dm.n_p)
-        self.u_h = np.zeros(nu)
-        self.d_hat = np.zeros(nu)
+        dm = self.designed.dm
+        self.x_o = np.zeros(dm.n_p)
+        self.x_hat = np.zeros(dm.n_p)
+        self.u_h = np.zeros(dm.n_u)
+        self.d_hat = np.zeros(dm.n_u)
         self.w_hat = 0.0
-        self.e_y = np.zeros(self._C_t.shape[0])
+        self.e_y = np.zeros(self.designed.T.shape[0])
         self._y_o_prev: np.ndarray | None = None
         self.splitter.reset()
         self.k = 0
@@ -325,7 +423,7 @@ class AdaptiveUIO:
     @property
     def report(self) -> dict[str, Any]:
         """Design diagnostics (a shallow copy)."""
-        return dict(self._report)
+        return dict(self.designed.report)
 
     @property
     def l_hat(self) -> np.ndarray:
@@ -336,10 +434,30 @@ class AdaptiveUIO:
         return self.splitter.f_hat.copy()
 
     def _servo(self, u: np.ndarray) -> np.ndarray:
-        servo = self.dm.servo
+        servo = self.designed.dm.servo
         if servo is None:
             return u.copy()
-        return servo_step(self.u_h, u, servo, self.dt)
+        return servo_step(self.u_h, u, servo, self.designed.dt)
+
+    def _checked_inputs(self, y_meas: np.ndarray, x_c: np.ndarray, u_prev: np.ndarray | None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The measurement ``y_s``, ``x_c`` and ``u[k-1]`` as float vectors, or an error."""
+        dm = self.designed.dm
+        try:
+            y = dm.measured_from_sensors(y_meas)
+        except DesignError as exc:
+            raise ObserverError(f"y_meas: {exc}") from None
+        x_c = np.asarray(x_c, dtype=float).reshape(-1)
+        if x_c.size != dm.n_c or not np.all(np.isfinite(x_c)):
+            raise ObserverError(f"x_c must be {dm.n_c} finite values, got {x_c.tolist()}")
+        if u_prev is None:
+            if self.k != 0:
+                raise ObserverError(f"u_prev is None at step {self.k}: only step 0 may omit it")
+            return y, x_c, None
+        u = np.asarray(u_prev, dtype=float).reshape(-1)
+        if u.size != dm.n_u or not np.all(np.isfinite(u)):
+            raise ObserverError(f"u_prev must be {dm.n_u} finite values, got {u.tolist()}")
+        return y, x_c, u
 
     def step(
         self, y_meas: np.ndarray, x_c: np.ndarray, u_prev: np.ndarray | None
@@ -367,36 +485,23 @@ class AdaptiveUIO:
         ObserverError
             On wrong shapes or non-finite inputs.
         """
-        dm = self.dm
-        try:
-            y = dm.measured_from_sensors(y_meas)
-        except DesignError as exc:
-            raise ObserverError(f"y_meas: {exc}") from None
-        x_c = np.asarray(x_c, dtype=float).reshape(-1)
-        if x_c.size != dm.n_c or not np.all(np.isfinite(x_c)):
-            raise ObserverError(f"x_c must be {dm.n_c} finite values, got {x_c.tolist()}")
-        if u_prev is None:
-            if self.k != 0:
-                raise ObserverError(f"u_prev is None at step {self.k}: only step 0 may omit it")
-        else:
-            u = np.asarray(u_prev, dtype=float).reshape(-1)
-            if u.size != dm.n_u or not np.all(np.isfinite(u)):
-                raise ObserverError(f"u_prev must be {dm.n_u} finite values, got {u.tolist()}")
+        d = self.designed
+        dm, m = d.dm, d.matrices
+        y, x_c, u = self._checked_inputs(y_meas, x_c, u_prev)
         n = dm.n_x
         if self._y_o_prev is not None:
             self.u_h = self._servo(u)
-            self.x_o = (self.F @ self.x_o + self._JB @ (self.u_h + self.d_hat)
-                        + self.K @ self._y_o_prev)
+            self.x_o = m.F @ self.x_o + m.JB @ (self.u_h + self.d_hat) + m.K @ self._y_o_prev
         parts = [y, self.u_h, x_c] if dm.n_a else [y, x_c]
         y_o = np.concatenate(parts)
-        self.x_hat = self.x_o + self.H @ y_o
+        self.x_hat = self.x_o + m.H @ y_o
         self._y_o_prev = y_o
         resid = y - dm.C_s @ self.x_hat[:n]
-        self.w_hat = float((self.Dp @ resid)[0])
-        self.e_y = self.T @ resid
-        if self.params.adapt and self.k > 0:
-            lim = 2.0 * self.params.estimation.f_max  # applied minus healthy spans two stops
-            self.d_hat = np.clip(self.d_hat + self.Gamma_d @ self.e_y, -lim, lim)
+        self.w_hat = float((d.Dp @ resid)[0])
+        self.e_y = d.T @ resid
+        if d.params.adapt and self.k > 0:
+            lim = 2.0 * d.params.estimation.f_max  # applied minus healthy spans two stops
+            self.d_hat = np.clip(self.d_hat + d.Gamma_d @ self.e_y, -lim, lim)
             self.splitter.update(self.d_hat, self.u_h)
         self.k += 1
         return self.x_hat.copy(), self.l_hat, self.fa_hat

@@ -71,8 +71,7 @@ class PlantRuntime:
         self.scenario = scenario
         self.model = model if model is not None else plant_models(scenario)[1]
         self.disc = self.model.discretise(scenario.dt)
-        speed = float(self.model.meta.get("flight_condition", {}).get("V", 241.4))
-        self.gust = make_gust(scenario.gust, V=speed, dt=scenario.dt)
+        self.gust = make_gust(scenario.gust, V=self.model.airspeed, dt=scenario.dt)
         self.noise = SensorNoise(np.asarray(scenario.noise_std), seed=scenario.seed)
         self._sensor_rows = self.model.output_rows(SENSOR_FIELDS)
         self._load_rows = self.model.output_rows(LOAD_FIELDS)
