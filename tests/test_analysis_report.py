@@ -10,9 +10,10 @@ import struct
 import numpy as np
 import pytest
 
+from gra_analysis.claims import CLAIMS, CROSS_CLAIMS, cross_case_claims, evaluate_claims
 from gra_analysis.figures import FIGURE_TYPES, FigureError, scenario_figures
 from gra_analysis.replay import replay
-from gra_analysis.report import ReportError, case_of, compare, write_report
+from gra_analysis.report import SECTIONS, ReportError, case_of, compare, write_report
 from gra_analysis.runs import load_run
 from gra_contract.topics import LOADS
 from test_analysis_metrics import write_npz
@@ -128,3 +129,24 @@ def test_replay_writes_index_and_per_scenario_reports(tmp_path):
         assert (tmp_path / "out" / s / "metrics.csv").stat().st_size > 1000
     printed = "\n".join(lines)
     assert "scenario lip" in printed and "pk RBM" in printed
+
+
+def test_every_claim_cites_its_section_and_names_the_runs_it_needs():
+    for spec in CLAIMS:
+        assert spec.source.startswith(f"Section {SECTIONS[spec.case]}, Fig"), spec
+        assert spec.needs and set(spec.needs) <= {"FTC", "SOF", "OL"}
+    assert {spec.case for spec in CLAIMS} == set(SECTIONS)
+    # Without runs every claim of a case is listed, none judged.
+    claims = evaluate_claims("lip", {}, {})
+    assert [c.statement for c in claims] == [s.statement for s in CLAIMS if s.case == "lip"]
+    assert all(c.holds is None and c.measured.startswith("needs runs ") for c in claims)
+
+
+def test_cross_case_claims_compare_only_the_controllers_run_in_both_cases():
+    assert all(spec.source.startswith("Section 5.2") for spec in CROSS_CLAIMS)
+    by_case = {"normal": {"FTC": {"rbm_peak": 4.0e5}, "SOF": {"rbm_peak": 5.0e5}},
+               "loe": {"FTC": {"rbm_peak": 4.5e5}}}
+    (claim,) = cross_case_claims(by_case)
+    assert claim.holds is True
+    assert claim.measured == "FTC peak RBM 450.0 kN·m (LOE) vs 400.0 kN·m (normal)"
+    assert cross_case_claims({"normal": by_case["normal"]}) == []

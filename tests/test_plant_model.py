@@ -15,6 +15,7 @@ from gra_plant.builder import build_model, short_period_2dof, trim_1g
 from gra_plant.config import ConfigError, load_aircraft_config
 from gra_plant.flutter import flutter_speed
 from gra_plant.gust import one_minus_cosine
+from gra_plant.layout import FILTERED, StateLayout
 from gra_plant.summary import summarise
 
 V, G = 241.4, 9.80665
@@ -58,6 +59,19 @@ def test_names_units_and_order(model):
     assert len(model.state_units) == model.n_states and all(model.state_units)
     assert model.output_units[model.output_index("n_z")] == "g"
     assert len(model.meta["modes"]) == 22
+
+
+def test_state_layout_blocks_match_the_state_names(model):
+    names = model.state_names
+    lay = StateLayout(n=2 + len(model.meta["modes"]),
+                      ng=sum(n.startswith("lag_gust") for n in names),
+                      n_gd=sum(n.startswith("gust_delay") for n in names),
+                      n_dw=sum(n.startswith("downwash_delay") for n in names))
+    assert tuple(lay.names()) == names and lay.size == len(names) == len(lay.units())
+    assert names[lay.u] == "x_a_dot" and names[lay.xd.start] == "z_a_dot"
+    assert names[lay.ls.start] == "lag_z_a_dot" and names[lay.lc.start] == "lag_roa"
+    assert names[lay.lg.stop - 1] == "lag_gust_tail"
+    assert names[lay.f:] == tuple(f"filt_{s}" for s in FILTERED)
 
 
 def test_kinematic_integrators_have_zero_columns(model):

@@ -139,6 +139,38 @@ def replay(
         raise ReplayError("no input files given")
     out = Path(out_dir)
     summary = ReplaySummary(out_dir=out)
+    runs = _read_runs(paths, summary, echo)
+    notes = [f"`{p.name}`: {why}" for p, why in summary.truncated]
+    notes += [f"`{p.name}` left out: {why}" for p, why in summary.failures]
+    for name, group in group_by_scenario(runs).items():
+        try:
+            comp = compare(group, options)
+        except (MetricError, RunError, ReportError) as exc:
+            for run in group:
+                summary.failures.append((run.path, f"scenario {name}: {exc}"))
+            continue
+        scenario_dir = out / _safe(name)
+        comp.figures = _figures(name, group, scenario_dir, figures, drawn, echo)
+        summary.comparisons[name] = comp
+        summary.reports[name] = write_report(comp, scenario_dir)
+        echo("")
+        echo(summary_table(comp))
+        echo(f"wrote {summary.reports[name]}")
+    if summary.comparisons:
+        summary.index = write_index(summary.comparisons, summary.reports, out, notes)
+        echo(f"wrote {summary.index}")
+    return summary
+
+
+def _read_runs(paths: Sequence[str | Path], summary: ReplaySummary,
+               echo: Callable[[str], None]) -> list[Run]:
+    """Every readable run of ``paths``; unreadable and truncated files go into ``summary``.
+
+    Raises
+    ------
+    ReplayError
+        If no file could be read.
+    """
     runs: list[Run] = []
     for raw in paths:
         path = Path(raw)
@@ -158,32 +190,22 @@ def replay(
         if len(paths) == 1:
             raise ReplayError(summary.failures[0][1], summary.failures)
         raise ReplayError(f"none of the {len(paths)} files could be read", summary.failures)
-    notes = [f"`{p.name}`: {why}" for p, why in summary.truncated]
-    notes += [f"`{p.name}` left out: {why}" for p, why in summary.failures]
-    for name, group in group_by_scenario(runs).items():
-        try:
-            comp = compare(group, options)
-        except (MetricError, RunError, ReportError) as exc:
-            for run in group:
-                summary.failures.append((run.path, f"scenario {name}: {exc}"))
-            continue
-        scenario_dir = out / _safe(name)
-        if drawn is not None and name in drawn:
-            comp.figures = dict(drawn[name])
-        elif figures:
-            try:
-                comp.figures = scenario_figures(group, scenario_dir)
-            except (FigureError, RunError) as exc:
-                echo(f"warning: scenario {name}: figures not drawn: {exc}")
-        summary.comparisons[name] = comp
-        summary.reports[name] = write_report(comp, scenario_dir)
-        echo("")
-        echo(summary_table(comp))
-        echo(f"wrote {summary.reports[name]}")
-    if summary.comparisons:
-        summary.index = write_index(summary.comparisons, summary.reports, out, notes)
-        echo(f"wrote {summary.index}")
-    return summary
+    return runs
+
+
+def _figures(name: str, group: Sequence[Run], scenario_dir: Path, draw: bool,
+             drawn: Mapping[str, Mapping[str, Path]] | None, echo: Callable[[str], None]
+             ) -> dict[str, Path]:
+    """The figures of one scenario: already drawn, drawn now, or none (failure echoed)."""
+    if drawn is not None and name in drawn:
+        return dict(drawn[name])
+    if not draw:
+        return {}
+    try:
+        return scenario_figures(group, scenario_dir)
+    except (FigureError, RunError) as exc:
+        echo(f"warning: scenario {name}: figures not drawn: {exc}")
+        return {}
 
 
 def draw_figures(paths: Sequence[str | Path], out_dir: str | Path = "reports"

@@ -21,6 +21,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gra_analysis.claims import Claim, cross_case_claims, evaluate_claims, percent
 from gra_analysis.metrics import (
     MetricOptions,
     Metrics,
@@ -33,31 +34,10 @@ from gra_contract.topics import SURFACES
 
 #: Paper section of each case.
 SECTIONS: dict[str, str] = {"normal": "5.1", "loe": "5.2", "lip": "5.3", "ofc": "5.4"}
-_NEARLY_SAME = 0.10  # "nearly the same" peaks: within 10 % of each other
 
 
 class ReportError(ValueError):
     """A report was asked for with no runs or with runs of several scenarios."""
-
-
-@dataclass(frozen=True)
-class Claim:
-    """One statement of the paper evaluated on the data.
-
-    ``holds`` is ``None`` when the runs needed (e.g. an SOF run) are not there.
-    """
-
-    case: str
-    statement: str
-    measured: str
-    holds: bool | None
-
-    @property
-    def verdict(self) -> str:
-        return {True: "holds", False: "does not hold", None: "not evaluated"}[self.holds]
-
-    def line(self) -> str:
-        return f"{self.case}: {self.measured} — paper: {self.statement} — **{self.verdict}**"
 
 
 @dataclass
@@ -117,193 +97,9 @@ def compare(runs: Sequence[Run], options: MetricOptions | None = None) -> Compar
                       red, case, claims, opts)
 
 
-# ---------------------------------------------------------------------------------------------
-# Claims of Section 5
-# ---------------------------------------------------------------------------------------------
-
-
-def _settled(m: Metrics) -> bool:
-    return all(math.isfinite(m.get(f"{x}_settle", math.nan)) for x in ("theta", "q", "alpha"))
-
-
-def _settle_text(label: str, m: Metrics) -> str:
-    parts = []
-    for x, unit in (("theta", "θ"), ("q", "q"), ("alpha", "α")):
-        value = m.get(f"{x}_settle", math.nan)
-        if not math.isfinite(value):
-            parts.append(f"{unit} not settled")
-        elif value <= 0.0:
-            parts.append(f"{unit} never left its band")
-        else:
-            parts.append(f"{unit} after {value:.2f} s")
-    return f"{label} settles: " + ", ".join(parts)
-
-
-def _pct(value: float) -> str:
-    return f"{value:.1f} %" if math.isfinite(value) else "n/a"
-
-
-def _missing(case: str, statement: str, need: Sequence[str]) -> Claim:
-    return Claim(case, statement, f"needs runs {', '.join(need)}", None)
-
-
-def evaluate_claims(
-    case: str,
-    metrics: Mapping[str, Metrics],
-    red: Mapping[str, Mapping[str, float]],
-    options: MetricOptions | None = None,
-) -> list[Claim]:
-    """The Section 5 statements for ``case`` ('normal', 'loe', 'lip', 'ofc') on the data.
-
-    Each statement is checked with a stated, simple criterion (see the ``measured`` text):
-    "reduces" means a positive reduction of the peak against OL; "nearly the same" within
-    10 %; "controls the attitude" that θ, q and α all settle in their bands; "reaches the rate
-    limit" a non-zero time at it.
-    """
-    opts = options or MetricOptions()
-    has = set(metrics)
-    out: list[Claim] = []
-
-    def need(*labels: str) -> bool:
-        return all(lab in has for lab in labels)
-
-    def reduces(label: str, statement: str) -> None:
-        if not need(label, "OL"):
-            out.append(_missing(case, statement, (label, "OL")))
-            return
-        r = red[label]
-        out.append(Claim(
-            case, statement,
-            f"{label} cuts peak RBM by {_pct(r['rbm_peak'])} and peak RTM by "
-            f"{_pct(r['rtm_peak'])} vs OL",
-            r["rbm_peak"] > 0 and r["rtm_peak"] > 0,
-        ))
-
-    def attitude(statement: str, labels: Sequence[str] = ("FTC", "SOF")) -> None:
-        if not need(*labels):
-            out.append(_missing(case, statement, labels))
-            return
-        text = "; ".join(_settle_text(lab, metrics[lab]) for lab in labels)
-        out.append(Claim(case, statement, text, all(_settled(metrics[lab]) for lab in labels)))
-
-    def better(key: str, what: str, statement: str) -> None:
-        if not need("FTC", "SOF"):
-            out.append(_missing(case, statement, ("FTC", "SOF")))
-            return
-        f, s = metrics["FTC"][key], metrics["SOF"][key]
-        out.append(Claim(case, statement,
-                         f"{what}: FTC {f / 1e3:.1f} kN·m vs SOF {s / 1e3:.1f} kN·m", f < s))
-
-    if case == "normal":
-        reduces("FTC", "both FTC and SOF reduce the bending and torsional moments vs OL")
-        reduces("SOF", "both FTC and SOF reduce the bending and torsional moments vs OL")
-        statement = "the peak moments of FTC and SOF are nearly the same"
-        if need("FTC", "SOF"):
-            f, s = metrics["FTC"], metrics["SOF"]
-            diffs = {k: abs(f[k] - s[k]) / max(f[k], s[k], 1e-12) for k in ("rbm_peak", "rtm_peak")}
-            out.append(Claim(case, statement,
-                             f"peak RBM differs by {_pct(100 * diffs['rbm_peak'])}, peak RTM by "
-                             f"{_pct(100 * diffs['rtm_peak'])} (criterion: within "
-                             f"{100 * _NEARLY_SAME:.0f} %)",
-                             max(diffs.values()) <= _NEARLY_SAME))
-        else:
-            out.append(_missing(case, statement, ("FTC", "SOF")))
-        attitude("both FTC and SOF control the attitude effectively")
-        statement = "FTC deflections stay below the actuator saturation"
-        if need("FTC"):
-            sat = sum(metrics["FTC"][f"{s}_sat_time"] for s in SURFACES)
-            peak = max(math.degrees(metrics["FTC"][f"{s}_peak"]) for s in SURFACES)
-            out.append(Claim(case, statement,
-                             f"FTC peak |δ| {peak:.2f}°, {sat:.3f} s at saturation", sat == 0))
-        else:
-            out.append(_missing(case, statement, ("FTC",)))
-        statement = "with SOF the deflection rates of the three surfaces reach the rate limit"
-        if need("SOF"):
-            times = {s: metrics["SOF"][f"{s}_ratelim_time"] for s in SURFACES}
-            text = ", ".join(f"{s} {v:.3f} s" for s, v in times.items())
-            out.append(Claim(case, statement, f"SOF time at the rate limit: {text}",
-                             all(v > 0 for v in times.values())))
-        else:
-            out.append(_missing(case, statement, ("SOF",)))
-    elif case == "loe":
-        better("rbm_peak", "peak RBM", "FTC reduces the moments slightly better than SOF (RBM)")
-        better("rtm_peak", "peak RTM", "FTC reduces the moments slightly better than SOF (RTM)")
-        reduces("FTC", "the LOE does not create additional structural loads (FTC still below OL)")
-        attitude("both FTC and SOF control the attitude effectively")
-    elif case == "lip":
-        reduces("FTC", "load alleviation is achieved with FTC despite the locked surface")
-        statement = "SOF cannot reduce the moments effectively (less than FTC)"
-        if need("FTC", "SOF", "OL"):
-            f, s = red["FTC"], red["SOF"]
-            out.append(Claim(case, statement,
-                             f"reductions vs OL: RBM FTC {_pct(f['rbm_peak'])} / SOF "
-                             f"{_pct(s['rbm_peak'])}, RTM FTC {_pct(f['rtm_peak'])} / SOF "
-                             f"{_pct(s['rtm_peak'])}",
-                             s["rbm_peak"] < f["rbm_peak"] and s["rtm_peak"] < f["rtm_peak"]))
-        else:
-            out.append(_missing(case, statement, ("FTC", "SOF", "OL")))
-        statement = "FTC re-stabilises the pitch angle to zero, SOF does not"
-        if need("FTC", "SOF"):
-            f, s = metrics["FTC"], metrics["SOF"]
-            band = math.degrees(opts.theta_band)
-            out.append(Claim(case, statement,
-                             f"final θ: FTC {math.degrees(f['theta_final']):.3f}°, SOF "
-                             f"{math.degrees(s['theta_final']):.3f}° (band ±{band:g}°)",
-                             abs(f["theta_final"]) <= opts.theta_band
-                             and math.isfinite(f["theta_settle"])
-                             and abs(s["theta_final"]) > opts.theta_band))
-        else:
-            out.append(_missing(case, statement, ("FTC", "SOF")))
-        statement = ("FTC's δ_ria compensates the locked δ_roa (opposite sign); SOF's δ_ria has "
-                     "the same sign as δ_roa")
-        if need("FTC", "SOF"):
-            f, s = metrics["FTC"], metrics["SOF"]
-            lock = math.copysign(1.0, f["roa_final"])
-            out.append(Claim(case, statement,
-                             f"final δ_roa {math.degrees(f['roa_final']):.2f}°; final δ_ria FTC "
-                             f"{math.degrees(f['ria_final']):.2f}°, SOF "
-                             f"{math.degrees(s['ria_final']):.2f}°",
-                             f["ria_final"] * lock < 0 < s["ria_final"] * lock))
-        else:
-            out.append(_missing(case, statement, ("FTC", "SOF")))
-    elif case == "ofc":
-        better("rbm_peak", "peak RBM", "FTC gives a higher bending-moment reduction than SOF")
-        better("rtm_peak", "peak RTM", "FTC gives a higher torsional-moment reduction than SOF")
-        statement = ("once re-stabilised, FTC reduces the amplitude of the remaining moment "
-                     "oscillation")
-        if need("FTC", "SOF"):
-            f, s = metrics["FTC"], metrics["SOF"]
-            w = opts.late_window
-            out.append(Claim(case, statement,
-                             f"half peak-to-peak over the last {w:g} s: RBM FTC "
-                             f"{f['rbm_late_amp'] / 1e3:.1f} vs SOF {s['rbm_late_amp'] / 1e3:.1f} "
-                             f"kN·m, RTM FTC {f['rtm_late_amp'] / 1e3:.1f} vs SOF "
-                             f"{s['rtm_late_amp'] / 1e3:.1f} kN·m",
-                             f["rbm_late_amp"] < s["rbm_late_amp"]
-                             and f["rtm_late_amp"] < s["rtm_late_amp"]))
-        else:
-            out.append(_missing(case, statement, ("FTC", "SOF")))
-        attitude("both FTC and SOF regulate the attitude effectively")
-    return out
-
-
 def cross_claims(comparisons: Mapping[str, Comparison]) -> list[Claim]:
     """Claims between cases: the LOE peak moment exceeds the normal one (Section 5.2)."""
-    by_case = {c.case: c for c in comparisons.values() if c.case}
-    out: list[Claim] = []
-    if "loe" in by_case and "normal" in by_case:
-        for label in ("FTC", "SOF"):
-            n, lo = by_case["normal"].by_label(label), by_case["loe"].by_label(label)
-            if n is None or lo is None:
-                continue
-            out.append(Claim(
-                "loe vs normal", "the LOE reduces the control performance: its peak moment "
-                "exceeds the normal case's",
-                f"{label} peak RBM {lo['rbm_peak'] / 1e3:.1f} kN·m (LOE) vs "
-                f"{n['rbm_peak'] / 1e3:.1f} kN·m (normal)",
-                lo["rbm_peak"] > n["rbm_peak"],
-            ))
-    return out
+    return cross_case_claims({c.case: c.metrics for c in comparisons.values() if c.case})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -402,7 +198,7 @@ def reduction_table(comp: Comparison) -> str:
     lines = ["| reduction vs OL (%) | " + " | ".join(labels) + " |",
              "|---|" + "---:|" * len(labels)]
     for key, name in names.items():
-        cells = [_pct(comp.reductions[lab].get(key, math.nan)).replace(" %", "")
+        cells = [percent(comp.reductions[lab].get(key, math.nan)).replace(" %", "")
                  for lab in labels]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -536,7 +332,7 @@ def write_index(comparisons: Mapping[str, Comparison], reports: Mapping[str, Pat
     for comp in comps:
         labels = ordered_labels(comp)
         peaks = ", ".join(f"{lab} {comp.metrics[lab]['rbm_peak'] / 1e3:.1f}" for lab in labels)
-        reds = ", ".join(f"{lab} {_pct(r['rbm_peak'])}" for lab, r in comp.reductions.items())
+        reds = ", ".join(f"{lab} {percent(r['rbm_peak'])}" for lab, r in comp.reductions.items())
         held = sum(c.holds is True for c in comp.claims)
         rated = sum(c.holds is not None for c in comp.claims)
         rel = reports[comp.scenario].relative_to(out).as_posix()

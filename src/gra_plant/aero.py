@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 from scipy.special import hankel2, jv
 
-from gra_plant.structure import BeamModel, Planform, planform_from, root_arms
+from gra_plant.beam import BeamModel
+from gra_plant.structure import Planform, planform_from, root_arms
 
 
 class AeroError(ValueError):
@@ -132,6 +133,36 @@ def surface_lift_slope(section: dict[str, Any], mach: float, kappa: float) -> fl
     return helmbold_lift_slope(pf.aspect_ratio, pf.tan_sweep(0.5), mach, kappa)
 
 
+def _strip_edges(pf: Planform, n_strips: int, y_root: float | None) -> np.ndarray:
+    """Strip edges: two carry-through strips inboard of ``y_root`` (the wing), then even."""
+    if y_root is None:
+        return np.linspace(0.0, pf.semispan, n_strips + 1)
+    return np.concatenate([np.linspace(0.0, y_root, 3),
+                           np.linspace(y_root, pf.semispan, n_strips + 1)[1:]])
+
+
+def _strip_flap(ctl: dict[str, Any], names: tuple[str, ...], eta: float
+                ) -> tuple[int, float, float]:
+    """``(surface index, tau, cm_delta)`` of the flap covering span fraction ``eta`` (the
+    last of ``names`` that does), or ``(-1, 0, 0)``; both include the flap efficiency."""
+    ctrl, tau, cmf = -1, 0.0, 0.0
+    for name in names:
+        s = ctl[name]
+        if s["eta_start"] <= eta <= s["eta_end"]:
+            ctrl = ("roa", "ria", "re").index(name)
+            tau0, cm0 = flap_theory(s["chord_ratio"])
+            tau, cmf = tau0 * ctl["flap_efficiency"], cm0 * ctl["flap_efficiency"]
+    return ctrl, tau, cmf
+
+
+def _strip_rigging(wing: dict[str, Any], eta: float) -> tuple[float, float]:
+    """Wing incidence (rigging + linear twist - zero-lift angle, rad) and ``cm0`` at ``eta``."""
+    af = wing["airfoil"]
+    inc = math.radians(wing["incidence_deg"] + wing["twist_tip_deg"] * eta
+                       - af["alpha_zero_lift_deg"])
+    return inc, af["cm0"]
+
+
 def build_strips(cfg: dict[str, Any], beam: BeamModel, aero_scale: float = 1.0) -> Strips:
     """Strips of the wing (carry-through + outboard) and tail with their FE kinematics."""
     wing, ht, ctl = cfg["wing"], cfg["horizontal_tail"], cfg["controls"]
@@ -144,12 +175,7 @@ def build_strips(cfg: dict[str, Any], beam: BeamModel, aero_scale: float = 1.0) 
     for sid, group, sec, kappa, eff in surfaces:
         pf = planform_from(sec)
         cl_a = helmbold_lift_slope(pf.aspect_ratio, pf.tan_sweep(0.5), mach, kappa)
-        if sid == 0:
-            y_r = wing["root_station"]
-            edges = np.concatenate([np.linspace(0.0, y_r, 3),
-                                    np.linspace(y_r, pf.semispan, sec["n_strips"] + 1)[1:]])
-        else:
-            edges = np.linspace(0.0, pf.semispan, sec["n_strips"] + 1)
+        edges = _strip_edges(pf, sec["n_strips"], wing["root_station"] if sid == 0 else None)
         yc = 0.5 * (edges[1:] + edges[:-1])
         slope = _schrenk_slope(pf, yc, cl_a) * eff * aero_scale
         for j, y in enumerate(yc):
@@ -168,27 +194,15 @@ def build_strips(cfg: dict[str, Any], beam: BeamModel, aero_scale: float = 1.0) 
             cols["rows_h"].append(rows[0])
             cols["rows_a"].append(rows[2])
             cols["efficiency"].append(eff * aero_scale)
-            ctrl, tau, cmf = -1, 0.0, 0.0
-            names = ("roa", "ria") if sid == 0 else ("re",)
-            for name in names:
-                s = ctl[name]
-                if s["eta_start"] <= eta <= s["eta_end"]:
-                    ctrl = ("roa", "ria", "re").index(name)
-                    tau0, cm0 = flap_theory(s["chord_ratio"])
-                    tau, cmf = tau0 * ctl["flap_efficiency"], cm0 * ctl["flap_efficiency"]
+            ctrl, tau, cmf = _strip_flap(ctl, ("roa", "ria") if sid == 0 else ("re",), eta)
             cols["control"].append(ctrl)
             cols["tau"].append(tau)
             cols["cm_flap"].append(cmf)
             cols["outboard"].append(sid == 0 and y > wing["root_station"])
-            if sid == 0:
-                af = wing["airfoil"]
-                inc = math.radians(wing["incidence_deg"] + wing["twist_tip_deg"] * eta
-                                   - af["alpha_zero_lift_deg"])
-                cols["incidence"].append(inc)
-                cols["cm0"].append(af["cm0"])
-            else:
-                cols["incidence"].append(math.radians(ht["incidence_deg"]))
-                cols["cm0"].append(0.0)
+            inc, cm0 = _strip_rigging(wing, eta) if sid == 0 else (
+                math.radians(ht["incidence_deg"]), 0.0)
+            cols["incidence"].append(inc)
+            cols["cm0"].append(cm0)
             cols["gust_group"].append(0)
     arr = {k: np.array(v) for k, v in cols.items()}
     strips = Strips(**arr)

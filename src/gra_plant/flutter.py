@@ -17,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from gra_plant.builder import PlantData, assemble, prepare
+from gra_plant.assembly import assemble
+from gra_plant.plant_data import PlantData
+from gra_plant.preparation import prepare
 
 
 class FlutterError(ValueError):

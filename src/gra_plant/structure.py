@@ -1,23 +1,8 @@
 """Finite-element beam model of the symmetric half-aircraft and its normal modes.
 
-Every beam (fuselage, wing, horizontal tail) is built from two-node elements with Euler-Bernoulli
-bending (cubic Hermite deflection) and St-Venant torsion (linear twist).  Each node carries three
-global degrees of freedom ``(w, r_x, r_y)``: the vertical displacement (z up) and the small
-rotations about the aircraft x (aft) and y (starboard) axes, so a swept element couples bending
-and streamwise pitch exactly.  For an element along the in-plane unit vector ``e = (e_x, e_y)``
-the local bending slope and twist are ``b = e_y r_x - e_x r_y`` and ``theta = e_x r_x + e_y r_y``
-(``r_y`` is nose-up pitch; twist is leading-edge up).
-
-The element energies are the textbook ones::
-
-    U = 1/2 int EI (w'')^2 + GJ (theta')^2 ds
-    T = 1/2 int m (w_dot - d theta_dot)^2 + I_cg theta_dot^2 ds
-
-(``d``: mass axis aft of the elastic axis), integrated by 4-point Gauss quadrature so that the
-mass matrix is the exact consistent one.  The mass is kept as a set of *mass points* (Gauss
-points and lumped masses with their vertical-displacement rows), which gives the mass matrix
-``M = R^T diag(m) R + R_r^T diag(I) R_r`` and, with the same data, the inertial loads for
-force-summation load recovery.
+The fuselage, the wing and the horizontal tail are beams of the elements of
+:mod:`gra_plant.beam` (Euler-Bernoulli bending, St-Venant torsion, consistent mass as mass
+points); this module lays out the aircraft's mesh from a configuration and computes its modes.
 
 Symmetric half-model: nodes on the plane of symmetry (the fuselage and the wing and tail roots)
 have ``r_x = 0`` (the symmetric boundary condition); the fuselage has half its mass and
@@ -36,13 +21,11 @@ from typing import Any
 import numpy as np
 from scipy.linalg import eigh
 
-_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
-_GAUSS_X = 0.5 * (_GAUSS_X + 1.0)
-_GAUSS_W = 0.5 * _GAUSS_W
+from gra_plant.beam import BeamModel, Element, StructureError, assemble, cantilever_frequencies
 
-
-class StructureError(ValueError):
-    """A structural model cannot be built from the given data; the message says why."""
+__all__ = ["Planform", "planform_from", "BeamModel", "StructureError", "assemble",
+           "available_elastic_modes", "build_half_model", "root_arms", "Modes", "rigid_modes",
+           "modal_analysis", "cantilever_frequencies"]
 
 
 # --------------------------------------------------------------------------- planform geometry
@@ -103,219 +86,6 @@ def planform_from(section: dict[str, Any]) -> Planform:
     )
 
 
-# --------------------------------------------------------------------------- generic FE assembly
-@dataclass
-class _Element:
-    n1: int
-    n2: int
-    ei: float
-    gj: float
-    m: float       # mass per unit length
-    d: float       # mass-axis offset aft of the elastic axis, normal to the beam
-    icg: float     # rotary inertia per unit length about the mass axis
-    group: str     # 'fuselage' | 'wing' | 'htail' | 'beam'
-
-
-@dataclass
-class BeamModel:
-    """Assembled FE model: stiffness, mass, mass points and point interpolation.
-
-    Attributes
-    ----------
-    K, M : ndarray
-        Reduced (free-DOF) stiffness and mass matrices.
-    dof : ndarray
-        ``dof[node, j]`` is the free-DOF index of node component ``j`` (0 w, 1 r_x, 2 r_y), or
-        -1 where constrained.
-    """
-
-    nodes: np.ndarray
-    elements: list[_Element]
-    dof: np.ndarray
-    K: np.ndarray
-    M: np.ndarray
-    K_groups: dict[str, np.ndarray]
-    mass_m: np.ndarray        # (P,) point masses
-    mass_xy: np.ndarray       # (P, 2) their positions
-    mass_rows: np.ndarray        # (P, n) vertical displacement rows
-    mass_group: list[str]
-    rot_inertia: np.ndarray         # (Q,) rotary inertias
-    rot_axis: np.ndarray      # (Q, 2) in-plane unit axis
-    rot_rows: np.ndarray         # (Q, n) rotation rows about that axis
-    rot_xy: np.ndarray        # (Q, 2) positions
-    info: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_dof(self) -> int:
-        return self.K.shape[0]
-
-    def element_direction(self, e: _Element) -> tuple[float, float, float]:
-        p1, p2 = self.nodes[e.n1], self.nodes[e.n2]
-        L = float(np.hypot(*(p2 - p1)))
-        return (p2[0] - p1[0]) / L, (p2[1] - p1[1]) / L, L
-
-    def point_rows(self, ie: int, xi: float) -> np.ndarray:
-        """Rows (3, n) giving ``(w, r_x, r_y)`` on element ``ie`` at local ``xi`` in [0, 1]."""
-        e = self.elements[ie]
-        ex, ey, L = self.element_direction(e)
-        T = np.array([[1.0, 0, 0], [0, ey, -ex], [0, ex, ey]])
-        S = _local_shape(xi, L)                    # (3, 6) local (w, b, theta) from local dofs
-        G = np.zeros((6, self.n_dof))
-        for k, node in enumerate((e.n1, e.n2)):
-            for j in range(3):
-                col = self.dof[node, j]
-                if col >= 0:
-                    G[3 * k: 3 * k + 3, col] += T[:, j]
-        return T.T @ S @ G
-
-    def locate(self, group: str, coord: float, axis: int) -> tuple[int, float]:
-        """Element of ``group`` spanning ``coord`` along global ``axis`` (0 x, 1 y), and xi."""
-        for ie, e in enumerate(self.elements):
-            if e.group != group:
-                continue
-            a, b = self.nodes[e.n1, axis], self.nodes[e.n2, axis]
-            lo, hi = min(a, b), max(a, b)
-            if lo - 1e-9 <= coord <= hi + 1e-9 and hi > lo:
-                return ie, float(np.clip((coord - a) / (b - a), 0.0, 1.0))
-        raise StructureError(f"no {group} element contains coordinate {coord:.4g} on axis {axis}")
-
-    def rows_at(self, group: str, coord: float, axis: int) -> np.ndarray:
-        ie, xi = self.locate(group, coord, axis)
-        return self.point_rows(ie, xi)
-
-    def beam_x(self, group: str, y: float) -> float:
-        """x of the elastic axis of ``group`` at span station ``y``."""
-        ie, xi = self.locate(group, y, 1)
-        e = self.elements[ie]
-        return float((1 - xi) * self.nodes[e.n1, 0] + xi * self.nodes[e.n2, 0])
-
-
-def _local_shape(xi: float, L: float) -> np.ndarray:
-    """Local (w, dw/ds, theta) at ``xi`` from element dofs (w1, b1, th1, w2, b2, th2)."""
-    N = [1 - 3 * xi**2 + 2 * xi**3, L * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3,
-         L * (-(xi**2) + xi**3)]
-    dN = [(-6 * xi + 6 * xi**2) / L, 1 - 4 * xi + 3 * xi**2, (6 * xi - 6 * xi**2) / L,
-          -2 * xi + 3 * xi**2]
-    S = np.zeros((3, 6))
-    S[0, [0, 1, 3, 4]] = N
-    S[1, [0, 1, 3, 4]] = dN
-    S[2, [2, 5]] = [1 - xi, xi]
-    return S
-
-
-def _element_stiffness(L: float, ei: float, gj: float) -> np.ndarray:
-    """Exact uniform Euler-Bernoulli + St-Venant element stiffness in local dofs."""
-    k = np.zeros((6, 6))
-    kb = ei / L**3 * np.array([[12, 6 * L, -12, 6 * L], [6 * L, 4 * L * L, -6 * L, 2 * L * L],
-                               [-12, -6 * L, 12, -6 * L], [6 * L, 2 * L * L, -6 * L, 4 * L * L]])
-    idx = [0, 1, 3, 4]
-    k[np.ix_(idx, idx)] = kb
-    k[np.ix_([2, 5], [2, 5])] = gj / L * np.array([[1.0, -1.0], [-1.0, 1.0]])
-    return k
-
-
-def assemble(
-    nodes: np.ndarray,
-    elements: list[_Element],
-    constrained: list[tuple[int, int]],
-    lumped: list[dict[str, Any]],
-    info: dict[str, Any] | None = None,
-) -> BeamModel:
-    """Assemble K and the mass points of a beam structure.
-
-    Parameters
-    ----------
-    nodes : ndarray (N, 2)
-        Node positions (x, y).
-    elements : list of _Element
-    constrained : list of (node, component)
-        Removed DOFs (component 0 w, 1 r_x, 2 r_y).
-    lumped : list of dict
-        Point masses: ``node``, ``mass``, ``x``, ``y`` (position, rigidly offset from the node),
-        ``pitch_inertia`` (about y), ``group``.
-    """
-    n_nodes = nodes.shape[0]
-    dof = -np.ones((n_nodes, 3), dtype=int)
-    fixed = set(constrained)
-    count = 0
-    for i in range(n_nodes):
-        for j in range(3):
-            if (i, j) not in fixed:
-                dof[i, j] = count
-                count += 1
-    model = BeamModel(
-        nodes=nodes, elements=elements, dof=dof, K=np.zeros((count, count)),
-        M=np.zeros((count, count)), K_groups={}, mass_m=np.zeros(0), mass_xy=np.zeros((0, 2)),
-        mass_rows=np.zeros((0, count)), mass_group=[], rot_inertia=np.zeros(0),
-        rot_axis=np.zeros((0, 2)), rot_rows=np.zeros((0, count)), rot_xy=np.zeros((0, 2)),
-        info=dict(info or {}),
-    )
-    m_list, xy_list, R_list, g_list = [], [], [], []
-    I_list, ax_list, Rr_list, rxy_list = [], [], [], []
-    for ie, e in enumerate(elements):
-        ex, ey, L = model.element_direction(e)
-        if L <= 0.0:
-            raise StructureError(f"element {ie} ({e.group}) has zero length")
-        T = np.array([[1.0, 0, 0], [0, ey, -ex], [0, ex, ey]])
-        G = np.zeros((6, count))
-        for k, node in enumerate((e.n1, e.n2)):
-            for j in range(3):
-                if dof[node, j] >= 0:
-                    G[3 * k: 3 * k + 3, dof[node, j]] += T[:, j]
-        ke = G.T @ _element_stiffness(L, e.ei, e.gj) @ G
-        model.K += ke
-        model.K_groups.setdefault(e.group + "_bending", np.zeros((count, count)))
-        model.K_groups.setdefault(e.group + "_torsion", np.zeros((count, count)))
-        model.K_groups[e.group + "_bending"] += G.T @ _element_stiffness(L, e.ei, 0.0) @ G
-        model.K_groups[e.group + "_torsion"] += G.T @ _element_stiffness(L, 0.0, e.gj) @ G
-        p1 = nodes[e.n1]
-        normal = np.array([ey, -ex])            # in-plane normal, aft for a starboard wing
-        for xi, wg in zip(_GAUSS_X, _GAUSS_W, strict=True):
-            S = _local_shape(xi, L) @ G
-            pos = p1 + xi * (nodes[e.n2] - p1)
-            m_list.append(e.m * L * wg)
-            xy_list.append(pos + e.d * normal)
-            R_list.append(S[0] - e.d * S[2])
-            g_list.append(e.group)
-            if e.icg > 0.0:
-                I_list.append(e.icg * L * wg)
-                ax_list.append([ex, ey])
-                Rr_list.append(S[2])
-                rxy_list.append(pos)
-    for item in lumped:
-        node = item["node"]
-        dx = item["x"] - nodes[node, 0]
-        dy = item["y"] - nodes[node, 1]
-        row = np.zeros(count)
-        for j, coef in ((0, 1.0), (1, dy), (2, -dx)):   # w + r_x dy - r_y dx (rigid offset)
-            if dof[node, j] >= 0:
-                row[dof[node, j]] += coef
-        m_list.append(item["mass"])
-        xy_list.append([item["x"], item["y"]])
-        R_list.append(row)
-        g_list.append(item["group"])
-        if item.get("pitch_inertia", 0.0) > 0.0 and dof[node, 2] >= 0:
-            rrow = np.zeros(count)
-            rrow[dof[node, 2]] = 1.0
-            I_list.append(item["pitch_inertia"])
-            ax_list.append([0.0, 1.0])
-            Rr_list.append(rrow)
-            rxy_list.append([item["x"], item["y"]])
-    model.mass_m = np.array(m_list)
-    model.mass_xy = np.array(xy_list).reshape(-1, 2)
-    model.mass_rows = np.array(R_list).reshape(-1, count)
-    model.mass_group = g_list
-    model.rot_inertia = np.array(I_list)
-    model.rot_axis = np.array(ax_list).reshape(-1, 2)
-    model.rot_rows = np.array(Rr_list).reshape(-1, count)
-    model.rot_xy = np.array(rxy_list).reshape(-1, 2)
-    model.M = (model.mass_rows.T * model.mass_m) @ model.mass_rows
-    if model.rot_inertia.size:
-        model.M += (model.rot_rows.T * model.rot_inertia) @ model.rot_rows
-    model.M = 0.5 * (model.M + model.M.T)
-    return model
-
-
 # --------------------------------------------------------------------------- aircraft half-model
 def _mesh_counts(cfg: dict[str, Any]) -> tuple[int, int, int]:
     return (cfg["fuselage"]["n_elements"], cfg["wing"]["n_elements"],
@@ -357,95 +127,139 @@ def build_half_model(
     fus, wing, ht = cfg["fuselage"], cfg["wing"], cfg["horizontal_tail"]
     pw, ph = planform_from(wing), planform_from(ht)
     nf, nw, nh = _mesh_counts(cfg)
+    ks, ms = stiffness_scale, mass_scale
     y_r = wing["root_station"]
     x_ea_root = float(pw.x_at(y_r, wing["elastic_axis"]))
     x_ht_root = float(ph.x_at(0.0, ht["elastic_axis"]))
+    xs, i_wing, i_ht = _fuselage_stations(fus["length"], nf, x_ea_root, x_ht_root)
+    mesh = _Mesh([[x, 0.0] for x in xs], _fuselage_elements(fus, xs, ks, ms))
+    pts, j_eng, tan_ea = _wing_stations(wing, pw, nw, x_ea_root)
+    ids_w = mesh.add_beam(i_wing, pts, "wing", wing, pw, float(pw.chord(y_r)), ks,
+                          0.5 * wing["structure_mass"] * ms)
+    y_h = np.linspace(0.0, ph.semispan, nh + 1)[1:]
+    pts_h = np.column_stack([x_ht_root + y_h * ph.tan_sweep(ht["elastic_axis"]), y_h])
+    mesh.add_beam(i_ht, pts_h, "htail", ht, ph, float(ph.chord(0.0)), ks,
+                  0.5 * ht["structure_mass"] * ms)
+    node_arr = np.array(mesh.nodes)
+    k_eng = ids_w[1 + _N_CARRY_THROUGH + j_eng]
+    info = {"wing_root_node": ids_w[_N_CARRY_THROUGH], "wing_tip_node": ids_w[-1],
+            "x_ea_root": x_ea_root, "y_root": y_r, "tan_sweep_ea": tan_ea,
+            "engine_node": k_eng, "ht_root_x": x_ht_root}
+    return assemble(node_arr, mesh.elements, [(i, 1) for i in range(nf + 1)],
+                    _lumped_masses(fus, wing["engine"], xs, node_arr, k_eng, ms), info)
 
-    xs = np.linspace(0.0, fus["length"], nf + 1)
+
+def _fuselage_stations(length: float, nf: int, x_wing: float, x_tail: float
+                       ) -> tuple[np.ndarray, int, int]:
+    """Fuselage node stations with nodes snapped to the wing and tail roots (and their index).
+
+    Raises
+    ------
+    StructureError
+        If the two attachments fall on the same or crossing stations.
+    """
+    xs = np.linspace(0.0, length, nf + 1)
     taken: set[int] = set()
-    i_wing = _snap(xs, x_ea_root, taken)
-    i_ht = _snap(xs, x_ht_root, taken)
+    i_wing = _snap(xs, x_wing, taken)
+    i_ht = _snap(xs, x_tail, taken)
     if np.any(np.diff(xs) <= 0.0):
         raise StructureError("fuselage attachment stations collide; refine fuselage.n_elements")
-    nodes = [[x, 0.0] for x in xs]
-    elements: list[_Element] = []
-    ks, ms = stiffness_scale, mass_scale
+    return xs, i_wing, i_ht
 
-    def fus_mass_per_length(a: float, b: float) -> float:
-        overlap = max(0.0, min(b, fus["cabin_end"]) - max(a, fus["cabin_start"]))
-        cabin = fus["cabin_end"] - fus["cabin_start"]
-        total = (fus["structure_mass"] * (b - a) / fus["length"]
-                 + fus["payload_mass"] * overlap / cabin)
-        return 0.5 * total / (b - a)
 
-    for i in range(nf):
-        elements.append(_Element(i, i + 1, 0.5 * fus["ei"] * ks, 0.0,
-                                 fus_mass_per_length(xs[i], xs[i + 1]) * ms, 0.0, 0.0,
-                                 "fuselage"))
+def _fuselage_mass_per_length(fus: dict[str, Any], a: float, b: float) -> float:
+    """Half the structure plus the payload (spread over the cabin) between ``a`` and ``b``."""
+    overlap = max(0.0, min(b, fus["cabin_end"]) - max(a, fus["cabin_start"]))
+    cabin = fus["cabin_end"] - fus["cabin_start"]
+    total = (fus["structure_mass"] * (b - a) / fus["length"]
+             + fus["payload_mass"] * overlap / cabin)
+    return 0.5 * total / (b - a)
 
-    def add_beam(root_node: int, pts: np.ndarray, group: str, sec: dict[str, Any],
-                 pf: Planform, c_ref: float, m0: float) -> list[int]:
-        ids = [root_node]
-        for p in pts:
-            nodes.append([float(p[0]), float(p[1])])
-            ids.append(len(nodes) - 1)
-        for a, b in zip(ids[:-1], ids[1:], strict=True):
-            pa, pb = np.array(nodes[a]), np.array(nodes[b])
-            ym = 0.5 * (pa[1] + pb[1])
-            c = float(pf.chord(ym))
-            ratio = min(c, c_ref) / c_ref if group == "wing" else c / c_ref
-            ei = sec["ei_root"] * ratio ** sec["stiffness_exponent"]
-            gj = sec["gj_root"] * ratio ** sec["stiffness_exponent"]
-            ey = (pb[1] - pa[1]) / np.hypot(*(pb - pa))
-            # streamwise offset of the mass axis, projected on the beam normal
-            d = (sec["mass_axis"] - sec["elastic_axis"]) * c * ey
-            m = m0 * (c / c_ref) ** sec["mass_exponent"]
-            elements.append(_Element(a, b, ei * ks, gj * ks, m, d, m * (sec["gyration_radius"]
-                                                                      * c) ** 2, group))
-        return ids
 
-    # wing: carry-through then swept outer beam, engine node snapped to its station
-    s_w = pw.semispan
+def _fuselage_elements(fus: dict[str, Any], xs: np.ndarray, ks: float, ms: float
+                       ) -> list[Element]:
+    """Bending-only fuselage elements between the stations ``xs`` (half stiffness)."""
+    return [Element(i, i + 1, 0.5 * fus["ei"] * ks, 0.0,
+                    _fuselage_mass_per_length(fus, xs[i], xs[i + 1]) * ms, 0.0, 0.0, "fuselage")
+            for i in range(xs.size - 1)]
+
+
+def _wing_stations(wing: dict[str, Any], pw: Planform, nw: int, x_ea_root: float
+                   ) -> tuple[np.ndarray, int, float]:
+    """Wing nodes: the carry-through box, then the swept outer beam with the engine station.
+
+    Returns the node points, the outer-beam index of the engine node and the tangent of the
+    elastic-axis sweep.
+    """
+    y_r = wing["root_station"]
     y_ct = np.linspace(0.0, y_r, _N_CARRY_THROUGH + 1)[1:]
-    y_out = np.linspace(y_r, s_w, nw + 1)[1:]
+    y_out = np.linspace(y_r, pw.semispan, nw + 1)[1:]
     j = int(np.argmin(np.abs(y_out - wing["engine"]["y"])))
     y_out[j] = wing["engine"]["y"]
     tan_ea = pw.tan_sweep(wing["elastic_axis"])
     pts = np.vstack([np.column_stack([np.full_like(y_ct, x_ea_root), y_ct]),
                      np.column_stack([x_ea_root + (y_out - y_r) * tan_ea, y_out])])
-    c_r = float(pw.chord(y_r))
-    n_before = len(elements)
-    ids_w = add_beam(i_wing, pts, "wing", wing, pw, c_r, 1.0)
-    _normalise_mass(elements[n_before:], nodes, 0.5 * wing["structure_mass"] * ms)
+    return pts, j, tan_ea
 
-    # horizontal tail
-    y_h = np.linspace(0.0, ph.semispan, nh + 1)[1:]
-    tan_h = ph.tan_sweep(ht["elastic_axis"])
-    pts_h = np.column_stack([x_ht_root + y_h * tan_h, y_h])
-    n_before = len(elements)
-    add_beam(i_ht, pts_h, "htail", ht, ph, float(ph.chord(0.0)), 1.0)
-    _normalise_mass(elements[n_before:], nodes, 0.5 * ht["structure_mass"] * ms)
 
-    node_arr = np.array(nodes)
-    constrained = [(i, 1) for i in range(nf + 1)]
+def _beam_element(nodes: list[list[float]], a: int, b: int, group: str, sec: dict[str, Any],
+                  pf: Planform, c_ref: float, ks: float) -> Element:
+    """Element ``a``-``b`` of a lifting-surface beam, its properties scaled with the chord.
+
+    The mass is per unit reference mass; :func:`_normalise_mass` scales it afterwards.
+    """
+    pa, pb = np.array(nodes[a]), np.array(nodes[b])
+    c = float(pf.chord(0.5 * (pa[1] + pb[1])))
+    ratio = min(c, c_ref) / c_ref if group == "wing" else c / c_ref
+    ei = sec["ei_root"] * ratio ** sec["stiffness_exponent"]
+    gj = sec["gj_root"] * ratio ** sec["stiffness_exponent"]
+    ey = (pb[1] - pa[1]) / np.hypot(*(pb - pa))
+    # streamwise offset of the mass axis, projected on the beam normal
+    d = (sec["mass_axis"] - sec["elastic_axis"]) * c * ey
+    m = (c / c_ref) ** sec["mass_exponent"]
+    return Element(a, b, ei * ks, gj * ks, m, d, m * (sec["gyration_radius"] * c) ** 2, group)
+
+
+@dataclass
+class _Mesh:
+    """Nodes and elements of the half-model as they are laid out."""
+
+    nodes: list[list[float]]
+    elements: list[Element] = field(default_factory=list)
+
+    def add_beam(self, root_node: int, pts: np.ndarray, group: str, sec: dict[str, Any],
+                 pf: Planform, c_ref: float, ks: float, mass: float) -> list[int]:
+        """Chain nodes at ``pts`` from ``root_node`` with elements of total ``mass``.
+
+        Returns the node indices, ``root_node`` first.
+        """
+        ids = [root_node]
+        for p in pts:
+            self.nodes.append([float(p[0]), float(p[1])])
+            ids.append(len(self.nodes) - 1)
+        first = len(self.elements)
+        for a, b in zip(ids[:-1], ids[1:], strict=True):
+            self.elements.append(_beam_element(self.nodes, a, b, group, sec, pf, c_ref, ks))
+        _normalise_mass(self.elements[first:], self.nodes, mass)
+        return ids
+
+
+def _lumped_masses(fus: dict[str, Any], eng: dict[str, Any], xs: np.ndarray,
+                   nodes: np.ndarray, k_eng: int, ms: float) -> list[dict[str, Any]]:
+    """The fuselage's lumped items (half of each, on the nearest station) and the engine."""
     lumped = []
     for name, item in fus["lumped"].items():
         k = int(np.argmin(np.abs(xs - item["x"])))
         lumped.append({"node": k, "mass": 0.5 * item["mass"] * ms, "x": item["x"], "y": 0.0,
                        "pitch_inertia": 0.5 * item["pitch_inertia"] * ms,
                        "group": f"fuselage:{name}"})
-    eng = wing["engine"]
-    k_eng = ids_w[1 + _N_CARRY_THROUGH + j]
     lumped.append({"node": k_eng, "mass": eng["mass"] * ms,
-                   "x": node_arr[k_eng, 0] + eng["x_offset"], "y": eng["y"],
+                   "x": nodes[k_eng, 0] + eng["x_offset"], "y": eng["y"],
                    "pitch_inertia": eng["pitch_inertia"] * ms, "group": "wing:engine"})
-    info = {"wing_root_node": ids_w[_N_CARRY_THROUGH], "wing_tip_node": ids_w[-1],
-            "x_ea_root": x_ea_root, "y_root": y_r, "tan_sweep_ea": tan_ea,
-            "engine_node": k_eng, "ht_root_x": x_ht_root}
-    return assemble(node_arr, elements, constrained, lumped, info)
+    return lumped
 
 
-def _normalise_mass(elems: list[_Element], nodes: list[list[float]], total: float) -> None:
+def _normalise_mass(elems: list[Element], nodes: list[list[float]], total: float) -> None:
     """Scale the mass (and rotary inertia) per length of ``elems`` to sum to ``total``."""
     raw = sum(e.m * float(np.hypot(*(np.subtract(nodes[e.n2], nodes[e.n1])))) for e in elems)
     for e in elems:
@@ -491,6 +305,11 @@ class Modes:
     descriptions: list[str]
     energy: list[dict[str, float]]
 
+    @property
+    def generalised_stiffness(self) -> np.ndarray:
+        """``Kbar = diag(0, 0, omega^2)``: the rigid modes carry no stiffness."""
+        return np.diag(np.concatenate([[0.0, 0.0], self.omega**2]))
+
 
 def rigid_modes(model: BeamModel, x_cg: float) -> np.ndarray:
     """Exact plunge (w = 1) and pitch-about-CG (w = -(x - x_cg), r_y = 1) vectors."""
@@ -508,6 +327,32 @@ _ORDINAL = ("1st", "2nd", "3rd")
 _LABEL = {"wing_bending": "wing bending", "wing_torsion": "wing torsion",
           "fuselage_bending": "fuselage vertical bending", "htail_bending": "HT bending",
           "htail_torsion": "HT torsion", "fuselage_torsion": "fuselage torsion"}
+
+
+def _describe_modes(model: BeamModel, vec_e: np.ndarray
+                    ) -> tuple[list[dict[str, float]], list[str]]:
+    """Strain-energy shares of each elastic mode by stiffness group, and a name from them.
+
+    A mode is named after its largest share ("2nd wing bending"), with the second one added
+    when it holds more than a quarter of the energy.
+    """
+    energy, desc = [], []
+    counters: dict[str, int] = {}
+    for j in range(vec_e.shape[1]):
+        v = vec_e[:, j]
+        parts = {g: float(v @ Kg @ v) for g, Kg in model.K_groups.items()}
+        total = sum(parts.values()) or 1.0
+        frac = {g: p / total for g, p in sorted(parts.items()) if p / total > 1e-6}
+        energy.append(frac)
+        ranked = sorted(frac, key=frac.get, reverse=True)
+        main = ranked[0]
+        counters[main] = counters.get(main, 0) + 1
+        n = counters[main]
+        label = f"{_ORDINAL[n - 1] if n <= 3 else f'{n}th'} {_LABEL.get(main, main)}"
+        if len(ranked) > 1 and frac[ranked[1]] > 0.25:
+            label += f" + {_LABEL.get(ranked[1], ranked[1])}"
+        desc.append(label)
+    return energy, desc
 
 
 def modal_analysis(model: BeamModel, n_modes: int) -> Modes:
@@ -534,65 +379,8 @@ def modal_analysis(model: BeamModel, n_modes: int) -> Modes:
         k = int(np.argmax(np.abs(vec_e[:, j])))
         if vec_e[k, j] < 0:
             vec_e[:, j] *= -1.0
-    energy, desc = [], []
-    counters: dict[str, int] = {}
-    for j in range(vec_e.shape[1]):
-        v = vec_e[:, j]
-        parts = {g: float(v @ Kg @ v) for g, Kg in model.K_groups.items()}
-        total = sum(parts.values()) or 1.0
-        frac = {g: p / total for g, p in sorted(parts.items()) if p / total > 1e-6}
-        energy.append(frac)
-        ranked = sorted(frac, key=frac.get, reverse=True)
-        main = ranked[0]
-        counters[main] = counters.get(main, 0) + 1
-        n = counters[main]
-        label = f"{_ORDINAL[n - 1] if n <= 3 else f'{n}th'} {_LABEL.get(main, main)}"
-        if len(ranked) > 1 and frac[ranked[1]] > 0.25:
-            label += f" + {_LABEL.get(ranked[1], ranked[1])}"
-        desc.append(label)
+    energy, desc = _describe_modes(model, vec_e)
     phi = np.hstack([phi_r, vec_e])
     iy = float(phi_r[:, 1] @ model.M @ phi_r[:, 1])
     return Modes(phi=phi, omega=omega, mass=mass, pitch_inertia=iy, x_cg=x_cg,
                  descriptions=desc, energy=energy)
-
-
-# --------------------------------------------------------------------------- verification helper
-def cantilever_frequencies(
-    ei: float, gj: float, m: float, ip: float, length: float, n_elements: int = 20
-) -> tuple[float, float]:
-    """First bending and first torsion frequency (Hz) of a uniform clamped beam.
-
-    Uses the same element formulation as the aircraft model.  Analytic references:
-    ``f_b = (1.8751)^2 sqrt(EI / (m L^4)) / (2 pi)`` and ``f_t = (pi/2) sqrt(GJ/(I_p L^2))/(2 pi)``.
-
-    Parameters
-    ----------
-    ei, gj : float
-        Bending and torsion stiffness (N m^2), > 0.
-    m, ip : float
-        Mass (kg/m) and polar mass moment of inertia (kg m) per unit length, > 0.
-    length : float
-        Beam length (m), > 0.
-    n_elements : int
-        Number of elements (>= 2).
-    """
-    for name, val in (("ei", ei), ("gj", gj), ("m", m), ("ip", ip), ("length", length)):
-        if not (np.isfinite(val) and val > 0):
-            raise StructureError(f"{name} must be a positive finite number, got {val!r}")
-    if int(n_elements) < 2:
-        raise StructureError(f"n_elements must be >= 2, got {n_elements!r}")
-    ys = np.linspace(0.0, length, int(n_elements) + 1)
-    nodes = np.column_stack([np.zeros_like(ys), ys])
-    elems = [_Element(i, i + 1, ei, gj, m, 0.0, ip, "beam") for i in range(len(ys) - 1)]
-    model = assemble(nodes, elems, [(0, 0), (0, 1), (0, 2)], [])
-    lam, vec = eigh(model.K, model.M)
-    twist_dofs = model.dof[1:, 2]
-    f_b = f_t = math.nan
-    for lam_i, v in zip(lam, vec.T, strict=True):
-        torsional = np.sum(v[twist_dofs] ** 2) > 0.5 * np.sum(v**2)
-        f = math.sqrt(max(lam_i, 0.0)) / (2 * math.pi)
-        if torsional and math.isnan(f_t):
-            f_t = f
-        if not torsional and math.isnan(f_b):
-            f_b = f
-    return f_b, f_t
