@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test bench lint clean
+.PHONY: setup run test test-fast bench lint clean
 
 setup: $(STAMP)
 
@@ -29,6 +29,11 @@ run: $(STAMP)
 test: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks bringup
 	$(PY) -m pytest -q
+
+# The fast tier: everything but the tests that start the ROS graph (under 30 s).
+test-fast: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks bringup
+	$(PY) -m pytest -q -m "not graph"
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

@@ -30,7 +30,7 @@ class BagRun:
 
 
 def bag_run(path: Path) -> BagRun:
-    from gra_bag.bag import read_bag
+    from gra_bag import read_bag
     from gra_contract.topics import TOPICS
 
     bag = read_bag(path)

@@ -12,3 +12,23 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).parent))
+
+import pytest  # noqa: E402
+
+#: Modules whose every test runs the real node graph.
+GRAPH_MODULES = {"test_graph", "test_bringup"}
+#: Fixtures that hand a test its own ROS domain: a test that takes one talks over DDS.
+ROS_FIXTURES = {"domain", "ros_env"}
+#: A graph test's own limit: start-up, a 10 s run and its drain, on a loaded 2-core machine.
+GRAPH_TIMEOUT_S = 600
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put every test that starts ROS processes into the ``graph`` tier, with a longer limit."""
+    for item in items:
+        module = item.module.__name__.rpartition(".")[2]
+        uses_ros = ROS_FIXTURES & set(getattr(item, "fixturenames", ()))
+        if module in GRAPH_MODULES or uses_ros:
+            item.add_marker(pytest.mark.graph)
+        if item.get_closest_marker("graph") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(GRAPH_TIMEOUT_S))

@@ -7,10 +7,13 @@ import os
 import subprocess
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
 
+from gra_contract.topics import INJECT_SERVICE, STATUS_SERVICE
+from gra_ros.client import ros_client
 from gra_ros.env import pick_domain_id
 
 GRA_SIL = [sys.executable, "-m", "gra_sil.cli"]
@@ -80,42 +83,22 @@ class FaultClient:
     """An in-process rclpy client of a running graph's fault services (real DDS, one context)."""
 
     def __init__(self, domain: int) -> None:
-        import rclpy
         from gra_interfaces.srv import FaultStatus, InjectFault
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
 
-        from gra_contract.topics import INJECT_SERVICE, STATUS_SERVICE
-
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = Node("test_fault_client", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         self.InjectFault, self.FaultStatus = InjectFault, FaultStatus
-        self.inject_client = self.node.create_client(InjectFault, INJECT_SERVICE)
-        self.status_client = self.node.create_client(FaultStatus, STATUS_SERVICE)
+        self._stack = ExitStack()
+        self.ros = self._stack.enter_context(ros_client(domain, "test_fault_client"))
 
     def inject(self, surface: str, kind: str, value: float = 0.0, amplitude: float = 0.0,
                frequency: float = 0.0, start_time: float = 0.0):
-        from gra_ros.messages import call_service
-
         req = self.InjectFault.Request(surface=surface, kind=kind, value=value,
                                        amplitude=amplitude, frequency=frequency,
                                        start_time=start_time)
-        return call_service(self.node, self.inject_client, req, 30.0, executor=self.executor)
+        return self.ros.call(self.InjectFault, INJECT_SERVICE, req, 30.0)
 
     def status(self):
-        from gra_ros.messages import call_service
-
-        return call_service(self.node, self.status_client, self.FaultStatus.Request(), 30.0,
-                            executor=self.executor)
+        return self.ros.call(self.FaultStatus, STATUS_SERVICE, self.FaultStatus.Request(), 30.0)
 
     def close(self) -> None:
         """Idempotent."""
-        import rclpy
-
-        if self.context.ok():
-            self.node.destroy_node()
-            rclpy.try_shutdown(context=self.context)
+        self._stack.close()

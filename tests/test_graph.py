@@ -6,6 +6,7 @@ localhost discovery, and judge the run by its bag alone.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import signal
@@ -16,9 +17,10 @@ import numpy as np
 import pytest
 
 import acceptance as acc
-from gra_bag.bag import read_bag
+from gra_bag import read_bag
 from gra_contract.scenario import load_scenario
-from gra_contract.topics import FAULT_TRUTH, NODES, TOPICS
+from gra_contract.topics import DEFLECTION, FAULT_TRUTH, GUST, NODES, STATE, TOPICS
+from gra_design.statespace import StateSpaceModel
 from gra_sil.loop import run as run_loop
 from graphrun import (
     FaultClient,
@@ -42,6 +44,20 @@ def final_diagnostics(bag) -> dict[str, dict[str, str]]:
             if values.get("final") == "true":
                 out[st.name.removeprefix("gra/")] = values
     return out
+
+
+def _by_step(array) -> np.ndarray:
+    """A topic's fields (without ``k, t``), one row per step in step order."""
+    return array.data[np.argsort(array.column("k"), kind="stable"), 2:]
+
+
+def held_steps(bag, dt: float) -> list[int]:
+    """Steps after which the recorded state is not what the recorded deflection gives (Eq. 1)."""
+    arrays = dict(np.load(io.BytesIO(bag.attachments["plant_model.npz"].data)))
+    disc = StateSpaceModel.from_arrays(arrays).discretise(dt)
+    x, u, gust = (_by_step(bag.arrays[t.name]) for t in (STATE, DEFLECTION, GUST))
+    return [k for k in range(len(x) - 1)
+            if not np.array_equal(disc.step(x[k], u[k, :3], gust[k, 0]), x[k + 1])]
 
 
 def assert_clean_lockstep(bag, n_steps: int) -> None:
@@ -200,7 +216,11 @@ def test_realtime_mode_at_200hz_completes_and_reports_overruns(tmp_path):
     n = load_scenario("normal").n_steps
     assert bag.counts["/gra/plant/sensors"] == n
     diag = final_diagnostics(bag)
-    assert "overruns" in diag["plant"] and int(diag["plant"]["overruns"]) >= 0
+    # The count the plant reports is the number of steps it really held: replaying each recorded
+    # step with the recorded deflection gives the recorded next state exactly, except there.
+    held = held_steps(bag, load_scenario("normal").dt)
+    assert int(diag["plant"]["overruns"]) == len(held), (diag["plant"], held[:20])
+    assert len(held) < n, "every step held: the chain never delivered a deflection in time"
     assert "overruns" in out
     assert wall >= 10.0 * 0.95, f"a 10 s realtime run took only {wall:.1f} s"
     assert math.isfinite(float(diag["plant"]["compute_p99_ms"]))
@@ -213,10 +233,6 @@ def bag_runs(section5_bags):
 
 def test_section5_claims_hold_in_the_recorded_bags(section5_bags, bag_runs):
     """The control issue's claims, judged from the graph's bags alone."""
-    import io
-
-    from gra_design.statespace import StateSpaceModel
-
     # The plant matrices travel in the bag: judge with those, not with today's code.
     blob = read_bag(section5_bags["normal", "ftc"]).attachments["plant_model.npz"].data
     with np.load(io.BytesIO(blob)) as data:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from gra_ros.client import ros_client
 from gra_ros.env import isolated_env, pick_domain_id
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "gra_interfaces"
@@ -19,14 +21,14 @@ INJECT = "/gra/faults/inject"
 
 
 @pytest.fixture
-def ros_env(monkeypatch):
-    """This process's environment switched to a freshly leased, localhost-only domain."""
+def ros_env():
+    """The environment of a freshly leased, localhost-only domain (clients: ``ros_client``)."""
     with pick_domain_id() as lease:
-        env = isolated_env(lease)
-        for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
-            monkeypatch.setenv(key, env[key])
-        monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
-        yield env
+        yield isolated_env(lease)
+
+
+def _domain(env) -> int:
+    return int(env["ROS_DOMAIN_ID"])
 
 
 def test_package_manifest_is_a_standard_interface_package():
@@ -142,35 +144,20 @@ rclpy.try_shutdown()
 
 
 def test_inject_fault_service_across_two_processes(ros_env):
-    import rclpy
     from gra_interfaces.srv import InjectFault
-    from rclpy.executors import SingleThreadedExecutor
-
-    from gra_ros.messages import FAST_NODE_KWARGS, call_service
 
     server = subprocess.Popen(
         [sys.executable, "-c", _SERVER, "20", "2"], env=ros_env, stdout=subprocess.PIPE, text=True
     )
-    context = rclpy.Context()
     try:
         assert server.stdout.readline().strip() == "ready"
-        rclpy.init(context=context)
-        node = rclpy.create_node("fault_client", context=context, **FAST_NODE_KWARGS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        client = node.create_client(InjectFault, INJECT)
-
-        started = time.monotonic()
-        ok = call_service(
-            node, client,
-            InjectFault.Request(surface="ria", kind="lip", value=0.05, start_time=3.0),
-            timeout_s=8.0, executor=executor,
-        )
-        refused = call_service(
-            node, client, InjectFault.Request(surface="rudder", kind="loe", value=0.5),
-            timeout_s=4.0, executor=executor,
-        )
-        elapsed = time.monotonic() - started
+        with ros_client(_domain(ros_env), "fault_client") as ros:
+            started = time.monotonic()
+            ok = ros.call(InjectFault, INJECT, InjectFault.Request(
+                surface="ria", kind="lip", value=0.05, start_time=3.0), timeout_s=8.0)
+            refused = ros.call(InjectFault, INJECT, InjectFault.Request(
+                surface="rudder", kind="loe", value=0.5), timeout_s=4.0)
+            elapsed = time.monotonic() - started
 
         assert ok.success
         assert ok.effective_time == 3.0
@@ -179,11 +166,7 @@ def test_inject_fault_service_across_two_processes(ros_env):
         assert "rudder" in refused.message
         assert math.isnan(refused.effective_time)
         assert elapsed < 10.0
-        executor.shutdown()
-        node.destroy_node()
     finally:
-        if context.ok():
-            rclpy.shutdown(context=context)
         try:
             server.wait(timeout=10)
         finally:
@@ -195,34 +178,20 @@ def test_inject_fault_service_across_two_processes(ros_env):
 
 
 def test_a_server_on_another_domain_is_not_seen(ros_env):
-    import rclpy
     from gra_interfaces.srv import InjectFault
-    from rclpy.executors import SingleThreadedExecutor
-
-    from gra_ros.messages import FAST_NODE_KWARGS, call_service
 
     with pick_domain_id() as other:
-        assert int(other) != int(ros_env["ROS_DOMAIN_ID"])
+        assert int(other) != _domain(ros_env)
         server = subprocess.Popen(
             [sys.executable, "-c", _SERVER, "20", "1"], env=isolated_env(other),
             stdout=subprocess.PIPE, text=True,
         )
-        context = rclpy.Context()
         try:
             assert server.stdout.readline().strip() == "ready"
-            rclpy.init(context=context)
-            node = rclpy.create_node("far_client", context=context, **FAST_NODE_KWARGS)
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(node)
-            client = node.create_client(InjectFault, INJECT)
-            with pytest.raises(TimeoutError, match="not available"):
-                call_service(node, client, InjectFault.Request(), timeout_s=1.5,
-                             executor=executor)
-            executor.shutdown()
-            node.destroy_node()
+            with ros_client(_domain(ros_env), "far_client") as ros, \
+                    pytest.raises(TimeoutError, match="not available"):
+                ros.call(InjectFault, INJECT, InjectFault.Request(), timeout_s=1.5)
         finally:
-            if context.ok():
-                rclpy.shutdown(context=context)
             server.send_signal(signal.SIGINT)
             try:
                 server.wait(timeout=10)
@@ -235,22 +204,18 @@ def test_a_server_on_another_domain_is_not_seen(ros_env):
 
 
 def test_an_unanswered_call_times_out(ros_env):
-    import rclpy
     from gra_interfaces.srv import InjectFault
-    from rclpy.executors import SingleThreadedExecutor
 
-    from gra_ros.messages import FAST_NODE_KWARGS, call_service
+    with ros_client(_domain(ros_env), "lonely_client") as ros, \
+            pytest.raises(TimeoutError, match="not available"):
+        ros.call(InjectFault, INJECT, InjectFault.Request(), timeout_s=0.3)
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node("lonely_client", context=context, **FAST_NODE_KWARGS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        client = node.create_client(InjectFault, INJECT)
-        with pytest.raises(TimeoutError, match="not available"):
-            call_service(node, client, InjectFault.Request(), timeout_s=0.3, executor=executor)
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=context)
+
+def test_a_client_leaves_the_environment_as_it_found_it(ros_env, monkeypatch):
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    monkeypatch.setenv("ROS_LOCALHOST_ONLY", "1")
+    before = dict(os.environ)
+    with ros_client(_domain(ros_env), "passing_client") as ros:
+        assert os.environ["ROS_DOMAIN_ID"] == str(ros.domain_id) == ros_env["ROS_DOMAIN_ID"]
+        assert "ROS_LOCALHOST_ONLY" not in os.environ
+    assert dict(os.environ) == before

@@ -60,6 +60,7 @@ def test_the_fastdds_profile_sets_a_short_default_writer_heartbeat():
     assert 0.0 < announce <= 0.5
 
 
+@pytest.mark.graph
 def test_fastdds_loads_the_profile_without_a_parser_error():
     code = ("import rclpy\nfrom std_msgs.msg import String\nrclpy.init()\n"
             "n = rclpy.create_node('profile_check')\nn.create_publisher(String, 'p', 10)\n"

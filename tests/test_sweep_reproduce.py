@@ -39,6 +39,7 @@ def test_gust_scenario_uses_the_cs25_design_velocity():
     assert cs25_design_gust_velocity(30.0, 8000.0, fg) > 0
 
 
+@pytest.mark.graph
 def test_reproduce_runs_the_graph_and_writes_the_report(tmp_path):
     cmd = [sys.executable, "-m", "gra_sil.cli", "reproduce", "--cases", "normal",
            "--controllers", "ol", "--jobs", "1", "--bags", str(tmp_path / "bags"),

@@ -17,6 +17,10 @@ import numpy as np
 if TYPE_CHECKING:
     from gra_contract.topics import Topic
 
+#: How a run advances: ``lockstep`` (each step waits for every node, lossless) or ``realtime``
+#: (the plant steps on the wall clock and holds the last deflection when one is late).
+CLOCK_MODES: tuple[str, ...] = ("lockstep", "realtime")
+
 
 @dataclass
 class StepSync:

@@ -18,6 +18,8 @@ SURFACES: tuple[str, ...] = ("roa", "ria", "re")
 
 #: Codes of the fault kinds of Table 1 as carried in ``/gra/faults/truth``.
 FAULT_KINDS: dict[str, int] = {"none": 0, "lip": 1, "loe": 2, "ofc_liquid": 3, "ofc_solid": 4}
+#: The kinds a fault request may ask for ("none" is the healthy state, reached by a clear).
+INJECTABLE_KINDS: tuple[str, ...] = tuple(k for k in FAULT_KINDS if k != "none")
 
 SENSOR_FIELDS: tuple[str, ...] = (
     "z", "theta", "q", "alpha", "a_z", "n_z", "z_wing", "theta_wing", "a_z_wing", "alpha_nose",

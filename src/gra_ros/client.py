@@ -4,6 +4,9 @@ Every such participant needs the same things: the run's isolated environment in 
 (domain, localhost discovery, the RMW, the Fast DDS profile with its short heartbeat), its own
 rclpy context, one node without parameter services or rosout, and an executor.  Setting only
 part of that is how the fault CLI once ran on Fast DDS's 3 s default heartbeat.
+
+:func:`ros_client` sets those variables in this process only for its ``with`` block, so a
+process that is a client now and then (a test run) does not keep a finished run's domain.
 """
 
 from __future__ import annotations
@@ -14,12 +17,12 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from gra_ros.env import isolated_env
+from gra_ros.env import FASTDDS_PROFILES_VAR, isolated_env
 
 #: Variables of :func:`gra_ros.env.isolated_env` that the RMW reads from this process.
 CLIENT_ENV_KEYS: tuple[str, ...] = (
     "ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION",
-    "FASTRTPS_DEFAULT_PROFILES_FILE",
+    FASTDDS_PROFILES_VAR,
 )
 
 
@@ -32,9 +35,14 @@ class RosClient:
     node: Any
     executor: Any
 
-    def call(self, srv_type: Any, service: str, request: Any, timeout_s: float = 5.0,
-             **kwargs: Any) -> Any:
+    def call(self, srv_type: Any, service: str, request: Any, timeout_s: float = 5.0, *,
+             settle_s: float = 0.3, **kwargs: Any) -> Any:
         """Call ``service`` once it is ready (see :func:`gra_ros.messages.call_service`).
+
+        The first call of a service creates its client.  If this participant already knew the
+        server, the new client is ready at once, yet the server has still to match the
+        client's reply reader, and ``call_service`` settles only when it had to wait for the
+        server: so the ``settle_s`` spin happens here (a reply sent too early is dropped).
 
         Raises
         ------
@@ -46,8 +54,10 @@ class RosClient:
         client = self._clients.get(service)
         if client is None:
             client = self._clients[service] = self.node.create_client(srv_type, service)
+            if client.service_is_ready():
+                self.spin_until(lambda: False, settle_s)
         return call_service(self.node, client, request, timeout_s, executor=self.executor,
-                            **kwargs)
+                            settle_s=settle_s, **kwargs)
 
     def spin_until(self, done: Any, timeout_s: float) -> bool:
         """Spin this client's executor until ``done()`` or the timeout; returns ``done()``."""
@@ -72,10 +82,21 @@ def apply_env(domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
+def _restore_env(saved: dict[str, str | None]) -> None:
+    for key, value in saved.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+
+
 @contextmanager
 def ros_client(domain_id: int | None, name: str, *, events: bool = False
                ) -> Iterator[RosClient]:
     """A ROS participant on ``domain_id`` for the length of a ``with`` block.
+
+    The environment of :func:`apply_env` is in ``os.environ`` for the block and put back as it
+    was when the block ends.
 
     Parameters
     ----------
@@ -97,12 +118,13 @@ def ros_client(domain_id: int | None, name: str, *, events: bool = False
 
     from gra_ros.messages import FAST_NODE_KWARGS
 
-    env = apply_env(domain_id)
-    domain = int(env["ROS_DOMAIN_ID"])
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = executor = None
+    saved = {key: os.environ.get(key) for key in (*CLIENT_ENV_KEYS, "ROS_LOCALHOST_ONLY")}
+    node = executor = context = None
     try:
+        env = apply_env(domain_id)
+        domain = int(env["ROS_DOMAIN_ID"])
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain)
         node = rclpy.create_node(name, context=context, **FAST_NODE_KWARGS)
         executor = (EventsExecutor if events else SingleThreadedExecutor)(context=context)
         executor.add_node(node)
@@ -112,4 +134,6 @@ def ros_client(domain_id: int | None, name: str, *, events: bool = False
             executor.shutdown(timeout_sec=0.1)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        if context is not None:
+            rclpy.try_shutdown(context=context)
+        _restore_env(saved)

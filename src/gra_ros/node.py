@@ -35,7 +35,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
 from gra_contract.cdr import CdrError, RowCodec, parse_header
-from gra_contract.lockstep import ComputeStats, StepSync
+from gra_contract.lockstep import CLOCK_MODES, ComputeStats, StepSync
 from gra_contract.scenario import Scenario, load_scenario
 from gra_contract.topics import (
     CONSUMERS,
@@ -49,7 +49,6 @@ from gra_design.bundle import load_models
 from gra_design.statespace import StateSpaceModel
 from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, check_fields
 
-CLOCK_MODES = ("lockstep", "realtime")
 #: Seconds between repeated ready announcements while a node waits for the run to start.
 ANNOUNCE_PERIOD = 0.25
 

@@ -10,6 +10,10 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
+from gra_contract.lockstep import CLOCK_MODES
+from gra_contract.scenario import CONTROLLERS
+from gra_contract.topics import INJECTABLE_KINDS, SURFACES
+
 
 class CliError(Exception):
     """A user error: printed as one line, exit status 2, no traceback."""
@@ -138,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run a scenario in-process (no ROS), the reference loop")
     p.add_argument("scenario", help="scenario YAML or bundled name (normal, loe, lip, ofc, ...)")
-    p.add_argument("--controller", choices=("ftc", "sof", "ol"), default="ftc")
+    p.add_argument("--controller", choices=CONTROLLERS, default="ftc")
     p.add_argument("--rate", type=float, help="step rate in Hz (default: the scenario's)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--out", metavar="RUN.npz", help="write every signal, one array per topic")
@@ -151,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="the paper's Section 5 through the graph, then replay")
     p.add_argument("--cases", default="normal,loe,lip,ofc,midflight")
-    p.add_argument("--controllers", default="ftc,sof,ol")
+    p.add_argument("--controllers", default=",".join(CONTROLLERS))
     p.add_argument("--jobs", type=int, default=2, help="graph runs at once (separate domains)")
     p.add_argument("--bags", default="bags", help="folder for the bags")
     p.add_argument("--out", default="reports", help="folder for the report")
@@ -159,15 +163,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="CS-25 tuned-gust sweep: load envelope per controller")
     p.add_argument("--H", default="9:107:10", help="gust gradients START:STOP:STEP in m")
-    p.add_argument("--controllers", default="ftc,sof,ol", help="comma-separated controllers")
+    p.add_argument("--controllers", default=",".join(CONTROLLERS),
+                   help="comma-separated controllers")
     p.add_argument("--scenario", default="normal", help="base scenario (its faults apply)")
     p.add_argument("--out", default="reports", help="folder for gust_sweep.png")
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("run", help="run a scenario through the ROS 2 node graph, record a bag")
     p.add_argument("scenario", help="scenario YAML or bundled name")
-    p.add_argument("--controller", choices=("ftc", "sof", "ol"), default="ftc")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--controller", choices=CONTROLLERS, default="ftc")
+    p.add_argument("--clock", choices=CLOCK_MODES, default="lockstep")
     p.add_argument("--rate", type=float, help="step rate in Hz (default: the scenario's)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--speed", type=float, default=0.0,
@@ -183,13 +188,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("fault", help="inject, clear or list faults of a running graph")
     fsub = p.add_subparsers(dest="action", required=True)
     fi = fsub.add_parser("inject", help="inject a fault (values may carry units: 5deg)")
-    fi.add_argument("--surface", required=True, choices=("roa", "ria", "re"))
-    fi.add_argument("--kind", required=True, choices=("lip", "loe", "ofc_liquid", "ofc_solid"))
+    fi.add_argument("--surface", required=True, choices=SURFACES)
+    fi.add_argument("--kind", required=True, choices=INJECTABLE_KINDS)
     fi.add_argument("--value", default="0", help="lip: locked deflection; loe: effectiveness")
     fi.add_argument("--amplitude", default="0", help="ofc amplitude (e.g. 2deg)")
     fi.add_argument("--frequency", default="0", help="ofc frequency in Hz")
     fc = fsub.add_parser("clear", help="heal a surface")
-    fc.add_argument("--surface", required=True, choices=("roa", "ria", "re"))
+    fc.add_argument("--surface", required=True, choices=SURFACES)
     fsub.add_parser("status", help="list active and pending faults")
     for q in (fi, fc):
         q.add_argument("--at", default="0", help="simulated start time, s (default: next step)")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from gra_contract.scenario import CONTROLLERS, ScenarioError, resolve_scenario_path
 from gra_ros.env import pick_domain_id
+from gra_sil.progress import ProgressLine
 
 CASES: tuple[str, ...] = ("normal", "loe", "lip", "ofc", "midflight")
 
@@ -50,7 +51,8 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
     done = 0
     waiting = {case: set(controllers) for case in cases}
     start = time.monotonic()
-    tty = progress and sys.stderr.isatty()
+    # Only a terminal shows which runs are going on; a log gets the finished ones.
+    status = ProgressLine(progress, every_s=0.0, plain_every_s=None)
     try:
         while pending or running:
             while pending and len(running) < jobs:
@@ -79,19 +81,16 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
                 waiting[case].discard(ctrl)
                 if case_done is not None and not waiting[case]:
                     case_done(case, [bag_of[case, c] for c in controllers])
-                if progress:
-                    line = (f"  [{done:2d}/{len(bag_of)}] {name:16s} done   elapsed "
+                status.line(f"  [{done:2d}/{len(bag_of)}] {name:16s} done   elapsed "
                             f"{time.monotonic() - start:6.1f} s")
-                    print(line, file=sys.stderr, flush=True)
-            if tty and running:
+            if running:
                 names = ", ".join(f"{case}/{ctrl}" for case, ctrl, *_ in running)
-                print(f"\r  running: {names:60s}", end="", file=sys.stderr, flush=True)
+                status.status(f"  running: {names}")
     finally:
         for _case, _ctrl, proc, lease, _t0 in running:
             proc.kill()
             lease.release()
-    if tty:
-        print(file=sys.stderr)
+    status.close()
     return list(bag_of.values())
 
 
