@@ -25,6 +25,7 @@ from std_msgs.msg import Float64MultiArray
 from gra_contract.cdr import RowCodec
 from gra_contract.topics import HEADER
 from gra_ros.messages import Packer, unpack
+from table import emit
 
 
 def _best(fn, n: int, repeat: int) -> float:
@@ -62,6 +63,8 @@ def main() -> int:
         print(f"{name:22s}: encode {e * 1e6:6.2f} us  decode {d * 1e6:6.2f} us")
     print(f"speed-up (baseline / codec): encode {enc_base / enc:5.1f}x  decode "
           f"{dec_base / dec:5.1f}x  round trip {(enc_base + dec_base) / (enc + dec):5.1f}x")
+    emit("row codec", "encode + decode of one row", (enc + dec) * 1e6, "us",
+         "rclpy message objects", (enc_base + dec_base) * 1e6, higher_is_better=False)
     return 0
 
 

@@ -25,6 +25,7 @@ from rclpy.serialization import serialize_message
 
 from gra_bag import FLOAT64_MULTIARRAY, BagWriter, read_bag
 from gra_ros.messages import Packer
+from table import emit
 
 TOPICS = ("/gra/plant/sensors", "/gra/plant/state", "/gra/observer/faults", "/gra/plant/loads")
 
@@ -99,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"mcap_ros2 decoder       : {r_ref:12,.0f} msg/s  ({t_ref:.3f} s, best of "
           f"{args.repeat})")
     print(f"ratio project / mcap_ros2: {r_proj / r_ref:.1f}x")
+    emit("bag decode", "gra_bag.read_bag", r_proj, "msg/s", "mcap_ros2 decoder", r_ref)
     return 0
 
 

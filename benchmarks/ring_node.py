@@ -1,9 +1,10 @@
 """One process of the bare rclpy ring used as the graph benchmark's baseline.
 
-``python ring_node.py INDEX COUNT CYCLES``: node INDEX subscribes to ``/ring/i`` and publishes
-``/ring/(i+1) mod COUNT``; node 0 injects the first message, counts CYCLES round trips and
-prints the rate.  Same executor (events executor, spin_once loop), QoS (reliable keep-all) and
-message type (Float64MultiArray of 60 doubles) as the gra-sil nodes.
+``python ring_node.py INDEX COUNT CYCLES [WIDTH]``: node INDEX subscribes to ``/ring/i`` and
+publishes ``/ring/(i+1) mod COUNT``; node 0 injects the first message, counts CYCLES round trips
+and prints the rate.  Same executor (events executor, spin_once loop), QoS (reliable keep-all),
+message type (Float64MultiArray of WIDTH doubles, default 120: the plant state row) and form as
+the gra-sil nodes: each message is taken and forwarded as serialised bytes (``raw=True``).
 """
 
 import sys
@@ -13,6 +14,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, String
 
 from gra_ros.messages import DATA_QOS, LATCHED_QOS
@@ -20,14 +22,15 @@ from gra_ros.messages import DATA_QOS, LATCHED_QOS
 
 def main() -> int:
     index, count, cycles = (int(a) for a in sys.argv[1:4])
+    width = int(sys.argv[4]) if len(sys.argv) > 4 else 120
     rclpy.init()
     node = Node(f"ring_{index}", start_parameter_services=False, enable_rosout=False)
     pub = node.create_publisher(Float64MultiArray, f"/ring/hop_{(index + 1) % count}", DATA_QOS)
     ready = node.create_publisher(String, "/ring/ready", LATCHED_QOS)
     state = {"n": 0, "t0": 0.0, "ready": set()}
-    msg = Float64MultiArray(data=[0.0] * 60)
+    msg = serialize_message(Float64MultiArray(data=[0.0] * width))
 
-    def on_msg(m: Float64MultiArray) -> None:
+    def on_msg(m: bytes) -> None:
         state["got"] = True
         if index == 0:
             state["n"] += 1
@@ -35,7 +38,7 @@ def main() -> int:
                 return
         pub.publish(m)
 
-    node.create_subscription(Float64MultiArray, f"/ring/hop_{index}", on_msg, DATA_QOS)
+    node.create_subscription(Float64MultiArray, f"/ring/hop_{index}", on_msg, DATA_QOS, raw=True)
     node.create_subscription(String, "/ring/ready", lambda m: state["ready"].add(m.data),
                              LATCHED_QOS)
     executor = EventsExecutor()
