@@ -263,3 +263,126 @@ def test_openloop_and_common_interface(dm_servo, ftc_servo, tmp_path):
         assert isinstance(c, Controller)
         assert c.x_c.shape == (2,)
     assert ftc_servo[0].uses_observer and not sof.uses_observer and not ol.uses_observer
+
+
+# -- the fused laws and the fallback (issues 11 and 12) ----------------------------------------
+def test_stacked_gain_update_and_allocation_are_the_papers_laws(ftc_servo):
+    """One rank-one update of ``W = [G_e | G_m | G_f - G_f(0) | G_d]`` is Eqs. 22-25 (within
+    rounding), and the 3x3 allocation solve is ``np.linalg.solve`` of the written formula."""
+    ctrl, _ = ftc_servo
+    ctrl.reset()
+    d, g = ctrl.designed, ctrl.gains
+    p, dt = d.params, d.dt
+    rng = np.random.default_rng(21)
+    for _ in range(40):
+        e, x_m = 1e-3 * rng.standard_normal(d.dm.n_p), 1e-3 * rng.standard_normal(d.dm.n_p)
+        f_m = 1e-3 * rng.standard_normal(3)
+        g.e[:], g.x_m[:], g.f_m[:] = e, x_m, f_m
+        G_e, G_m, G_f, G_d = (np.array(a) for a in (g.G_e, g.G_m, g.G_f, g.G_d))
+        u = G_e @ e + G_m @ x_m + (G_f - d.G_f0) @ f_m + G_d
+        np.testing.assert_allclose(g.command(), u, rtol=1e-11, atol=1e-15)
+        assert g.adapt() is None
+        rho = d.rho_map @ e
+        mag = np.linalg.norm(rho)
+        rho = np.zeros(3) if mag <= p.deadzone else rho * (1.0 - p.deadzone / mag)
+        keep, Pe, Px = 1.0 - dt * p.sigma, d.P_mp @ e, d.P_mp @ x_m
+        laws = (
+            (G_e, d.G_e0, dt * p.gamma_e * np.outer(rho, Pe) / (d.phi_ref2 + e @ Pe),
+             p.radius * np.linalg.norm(d.G_e0), g.G_e),
+            (G_m, d.G_m0, dt * p.gamma_m * np.outer(rho, Px) / (d.phi_ref2 + x_m @ Px),
+             p.radius * np.linalg.norm(d.G_m0), g.G_m),
+            (G_f, d.G_f0, dt * p.gamma_f * np.outer(rho, f_m) / (d.f_ref2 + f_m @ f_m), 1.0,
+             g.G_f),
+            (G_d, np.zeros(3), dt * p.gamma_d * rho, p.u_max, g.G_d),
+        )
+        for G, G0, step, radius, got in laws:
+            delta = (G - G0) * keep + step
+            norm = np.linalg.norm(delta)
+            want = G0 + (delta if norm <= radius else delta * (radius / norm))
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-14)
+    l_hat, v, fa = [0.3, 1.0, 0.8], [0.01, -0.02, 0.03], [math.radians(3.0), 0.0, -0.001]
+    L, N = np.diag(l_hat), d.N_alloc
+    excess = np.maximum(np.abs(fa) - p.trust_f0, 0.0) / p.trust_f1
+    ridge = np.diag(N) * (p.alloc_eps * (1.0 - np.array(l_hat)) ** 2 + p.trust_gain * excess**2)
+    want = np.linalg.solve(L @ N @ L + np.diag(ridge), L @ N @ np.array(v))
+    np.testing.assert_allclose(g.allocate(l_hat, v, fa), want, rtol=1e-12, atol=1e-16)
+    ctrl.reset()
+
+
+def _warm_up(ctrl, obs, toy, steps=300):
+    """Run the loop long enough for the gains to leave their initial values."""
+    out = closed_loop(toy, obs, ctrl, steps=steps, gust=lambda t: one_minus_cosine(t, t0=0.1))
+    assert ctrl.gain_norms()["dG_e"] > 0.0 and not ctrl.fallback
+    return out
+
+
+def _reference_law(ctrl, x_hat):
+    """The command of the reference-model gains (Theorem 2), the controller's state as is."""
+    d = ctrl.designed
+    e = ctrl.ref.x_m - x_hat
+    u = d.G_e0 @ e + d.G_m0 @ ctrl.ref.x_m
+    return np.clip(u, -d.params.u_max, d.params.u_max)
+
+
+def test_nan_fault_estimate_falls_back_in_the_same_step(toy, ftc_servo):
+    obs, ctrl = _fresh(ftc_servo)
+    out = _warm_up(ctrl, obs, toy)
+    k = len(out["u"])
+    x_hat, y = out["x_hat"][-1], out["y"][-1][:10]
+    want = _reference_law(ctrl, x_hat)
+    u, row = ctrl.step(k, y, x_hat, np.array([1.0, np.nan, 1.0]), np.zeros(3))
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(row))
+    np.testing.assert_allclose(u, want, rtol=1e-12, atol=1e-15)
+    health = ctrl.health()
+    assert health["fallback"] == "true" and health["fallback_step"] == str(k)
+    assert "l_hat[ria]" in health["fallback_reason"] and "nan" in health["fallback_reason"]
+    # From then on: the reference-model gains, not adapted any more, whatever comes in.
+    for j in range(k + 1, k + 20):
+        ctrl.step(j, y, x_hat, np.array([0.5, 1.0, 1.0]), np.array([0.01, 0.0, 0.0]))
+    norms = ctrl.gain_norms()
+    assert norms["dG_e"] == norms["dG_m"] == norms["dG_f"] == norms["G_d"] == 0.0
+    assert ctrl.health()["fallback_step"] == str(k)  # the first cause is kept
+    ctrl.reset()
+    assert ctrl.health() == {"fallback": "false"}
+
+
+def test_huge_regressor_falls_back_and_the_next_command_is_the_reference_law(toy, dm_servo):
+    """A regressor so large that the gain update's norm overflows: the update is refused in the
+    step it is computed, and the next command is the reference-model law's, finite.
+
+    The huge values sit in the integral-state estimates, which drive the tracking error (the
+    regressor of Eq. 22) but not the gust estimate that drives M, so M stays sound."""
+    ctrl = FTCController.design(dm_servo, DT, FTCParams(antiwindup=False))
+    obs = AdaptiveUIO.design(dm_servo, DT)
+    out = _warm_up(ctrl, obs, toy)
+    k = len(out["u"])
+    y, x_hat = out["y"][-1][:10], out["x_hat"][-1]
+    huge = x_hat.copy()
+    huge[dm_servo.sc] = 1e160
+    with np.errstate(over="ignore", invalid="ignore"):
+        u, _ = ctrl.step(k, y, huge, np.ones(3), np.zeros(3))
+    assert np.all(np.isfinite(u)) and ctrl.fallback and ctrl.fallback_step == k
+    assert "diverged" in ctrl.fallback_reason
+    want = _reference_law(ctrl, x_hat)
+    u, _ = ctrl.step(k + 1, y, x_hat, np.ones(3), np.zeros(3))
+    assert np.all(np.isfinite(u))
+    np.testing.assert_allclose(u, want, rtol=1e-9, atol=1e-12)  # allocation with L = I
+
+
+def test_runtime_reports_the_fallback_for_diagnostics(toy):
+    from gra_contract.scenario import load_scenario
+    from gra_controller.runtime import ControllerRuntime
+
+    sc = load_scenario("normal")
+    rt = ControllerRuntime(sc, toy, "ftc")
+    assert rt.status()["fallback"] == "false"
+    n_p = rt.dm.n_p
+    sensors = np.concatenate([[0, 0.0], np.zeros(10)])
+    state = np.concatenate([[0, 0.0], np.zeros(n_p)])
+    faults = np.concatenate([[0, 0.0], [1.0, 1.0, 1.0], [np.inf, 0.0, 0.0]])
+    command, reference = rt.on_estimates(sensors, state, faults)
+    assert np.all(np.isfinite(command)) and np.all(np.isfinite(reference))
+    status = rt.status()
+    assert status["fallback"] == "true" and status["fallback_step"] == "0"
+    assert "fa_hat[roa] = inf" in status["fallback_reason"]
+    assert ControllerRuntime(sc, toy, "ol").status()["fallback"] == "false"

@@ -209,3 +209,66 @@ def test_observers_share_one_frozen_design(toy_dm):
     assert np.any(obs.x_hat != 0.0) and np.all(twin.x_hat == 0.0) and twin.k == 0
     with pytest.raises(ObserverError, match="ObserverDesign"):
         AdaptiveUIO(obs.report)
+
+
+# -- the per-step arithmetic (issue 11) --------------------------------------------------------
+def _split_reference(p, threshold, dt, l_hat, f_hat, d_hat, u):
+    """The Eq. 20 laws as numpy expressions (module docstring of gra_observer.estimation)."""
+    eps = d_hat - ((l_hat - 1.0) * u + f_hat)
+    dz = np.sign(eps) * np.maximum(np.abs(eps) - threshold, 0.0)
+    f = f_hat + dt * np.asarray(p.beta) * (dz - p.sigma_f * f_hat)
+    grad_l = dz * u / (p.u_ref**2 + u**2)
+    l_ = l_hat + dt * np.asarray(p.alpha) * (grad_l - p.sigma_l * (l_hat - 1.0))
+    return np.clip(l_, 0.0, 1.0), np.clip(f, -p.f_max, p.f_max), eps
+
+
+def test_fault_split_on_floats_is_the_numpy_laws_bit_for_bit():
+    from gra_observer.estimation import FaultSplitter
+
+    p = FaultEstimatorParams(alpha=(2.0, 0.0, 5.0), beta=(6.0, 1.0, 0.0), f_max=math.radians(3))
+    d_std = np.array([1e-4, 0.0, 3e-4])
+    split = FaultSplitter(p, d_std, DT)
+    rng = np.random.default_rng(12)
+    l_hat, f_hat = np.ones(3), np.zeros(3)
+    for k in range(600):
+        d_hat = math.radians(4.0) * rng.standard_normal(3)
+        u = math.radians(3.0) * rng.standard_normal(3)
+        if k % 50 == 0:  # exact zeros and a residual inside the dead zone
+            d_hat[1], u[2] = 0.0, -0.0
+        split.update(d_hat, u)
+        l_hat, f_hat, eps = _split_reference(p, split.threshold, DT, l_hat, f_hat, d_hat, u)
+        np.testing.assert_array_equal(split.l_hat, l_hat)
+        np.testing.assert_array_equal(split.f_hat, f_hat)
+        np.testing.assert_array_equal(split.residual, eps)
+
+
+def test_advance_is_step_bit_for_bit_and_the_fused_products_are_eq7(toy, toy_dm):
+    """:meth:`advance` (the runtime's entry) and :meth:`step` give the same bits; both are
+    Eq. 7 and the Eq. 21 update within rounding of the separate products."""
+    obs, twin = AdaptiveUIO.design(toy_dm, DT), AdaptiveUIO.design(toy_dm, DT)
+    d = obs.designed
+    m, dm = d.matrices, toy_dm
+    rng = np.random.default_rng(3)
+    x_o, d_hat, y_prev = np.zeros(dm.n_p), np.zeros(3), None
+    for k in range(300):
+        y = 0.01 * rng.standard_normal(10)
+        x_c = 0.001 * rng.standard_normal(2)
+        u = None if k == 0 else math.radians(1.0) * rng.standard_normal(3)
+        x_hat, l_hat, fa_hat = obs.step(y, x_c, u)
+        twin.advance(y, x_c, u)
+        np.testing.assert_array_equal(twin.x_hat, x_hat)
+        np.testing.assert_array_equal(np.array(twin.estimates()), np.array([l_hat, fa_hat]))
+        # The same step with one product per term (toy_dm has no servo: u_h = u).
+        y_o = np.concatenate([dm.S_meas @ y, x_c])
+        if k > 0:
+            x_o = m.F @ x_o + m.JB @ (u + d_hat) + m.K @ y_prev
+        ref = x_o + m.H @ y_o
+        np.testing.assert_allclose(x_hat, ref, rtol=1e-12, atol=1e-15)
+        resid = dm.S_meas @ y - dm.C_s @ x_hat[: dm.n_x]
+        assert obs.w_hat == pytest.approx(float((d.Dp @ resid)[0]), rel=1e-12, abs=1e-15)
+        np.testing.assert_allclose(obs.e_y, d.T @ resid, rtol=1e-12, atol=1e-15)
+        if k > 0:
+            lim = 2.0 * d.params.estimation.f_max
+            want = np.clip(d_hat + d.Gamma_d @ (d.T @ resid), -lim, lim)
+            np.testing.assert_allclose(obs.d_hat, want, rtol=1e-12, atol=1e-15)
+        x_o, d_hat, y_prev = obs.x_o, obs.d_hat, y_o  # continue from the observer's own state

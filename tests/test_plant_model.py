@@ -203,3 +203,65 @@ def test_summary_with_and_without_meta(model):
     assert len(listed) >= 22            # every elastic mode appears as an eigenvalue pair
     f1 = model.meta["modes"][0]["frequency_hz"]
     assert min(abs(f - f1) for f in listed) < 0.25 * f1
+
+
+# -- the per-step plant (issue 11: fast, and the same numbers) --------------------------------
+def test_fast_noise_equals_default_rng_draws():
+    """The block-seeded PCG64 states give ``default_rng([seed, k])``'s draws bit for bit, in any
+    order and across block boundaries; a seed beyond 32 bits takes the plain path."""
+    from gra_plant.noise import SensorNoise
+
+    std = np.array([0.01, 0.2, 0.0, 3.0, 1e-4, 0.5, 0.1, 0.0, 2.0, 1.0])
+    for seed in (0, 1, 7, 2**32 - 1, 2**32, 2**40):
+        noise = SensorNoise(std, seed=seed)
+        assert (noise._states is not None) == (seed < 2**32)
+        steps = [0, 1, 255, 256, 257, 1023, 5, 600, 2**32 - 1, 2**32 + 3]
+        for k in steps:
+            want = np.where(std > 0.0, std * np.random.default_rng([seed, k]).standard_normal(
+                std.size), 0.0)
+            got = noise.sample(k)
+            np.testing.assert_array_equal(got, want)
+            assert not np.any(np.signbit(got[std == 0.0]))
+    out = np.empty(std.size)
+    assert SensorNoise(std, seed=3).sample(9, out=out) is out
+
+
+def test_one_minus_cosine_per_step_function_is_the_formula_bit_for_bit():
+    from gra_plant.gust import _pulse
+
+    w0, L, ts = 12.845, 47.9, 1.0
+    t = np.arange(0, 800) * 0.005 + 0.0
+    w, wd = one_minus_cosine(t, w0, V, L, ts)
+    at = _pulse(w0, V, L, ts)
+    got = np.array([at(k, float(tk)) for k, tk in enumerate(t)])
+    np.testing.assert_array_equal(got[:, 0], w)
+    np.testing.assert_array_equal(got[:, 1], wd)
+    assert one_minus_cosine(1.1, w0, V, L, ts) == at(0, 1.1)
+
+
+def test_plant_runtime_step_is_the_discrete_model_bit_for_bit(model):
+    """The buffered step sums ``Ad x + Bd u + Bgd w`` and ``C x + Dg w`` in the order of
+    :class:`DiscreteModel`, so its rows are those of the plain formulas."""
+    from gra_contract.scenario import load_scenario
+    from gra_contract.topics import SENSORS, STATE
+    from gra_plant.runtime import OUTPUT_TOPICS, PlantRuntime
+
+    sc = load_scenario("normal")
+    rt = PlantRuntime(sc, model)
+    disc = model.discretise(sc.dt)
+    x = np.zeros(model.n_states)
+    rng = np.random.default_rng(4)
+    for k in range(260):  # past the gust start at t = 1 s
+        rows = rt.outputs()
+        assert tuple(rows) == OUTPUT_TOPICS
+        wg = rt._wg
+        y = disc.output(x, wg)
+        np.testing.assert_array_equal(rows[STATE][2:], x)
+        np.testing.assert_array_equal(rows[SENSORS][2:], y[:10] + rt.noise.sample(k))
+        u = np.radians(2.0) * rng.standard_normal(3)
+        rt.advance(np.concatenate([[k, k * sc.dt], u, np.zeros(3)]))
+        x = disc.step(x, u, wg)
+    rt._wg = 3.7  # a gust held over the step: its term too in DiscreteModel.step's order
+    u = np.radians(1.0) * np.ones(3)
+    rt.advance_held(u)
+    np.testing.assert_array_equal(rt.x, disc.step(x, u, 3.7))

@@ -60,7 +60,13 @@ Safeguards (deviations from the paper, for the README):
 * **distrust ridge** in the allocation (above): no self-compensation of a large offset;
 * **anti-windup / adaptation freeze under saturation**: when a command hits the stops the
   integral states are not integrated (conditional integration) and the gains are not adapted,
-  because the linear error model behind both is then wrong.
+  because the linear error model behind both is then wrong;
+* **fallback on divergence**: a non-finite fault estimate or gain update switches the law to
+  the reference-model gains for the rest of the run, in the same step, and says so on
+  ``/diagnostics`` (:class:`FTCController`).
+
+The per-step arithmetic of the laws lives in :mod:`gra_controller.adaptive_laws`, the four gains
+side by side in one matrix (one product for Eq. 17, one rank-one update for Eqs. 22-25).
 
 The integral states ``x_c`` (``x_c[k+1] = x_c[k] + dt (r - y_r[k])`` on the *measured* theta and
 alpha, forward Euler) are computed here and exposed for the observer.
@@ -76,11 +82,12 @@ from typing import Any
 import numpy as np
 
 from gra_contract.config import load, setting, validate
-from gra_contract.topics import SENSOR_FIELDS
+from gra_contract.topics import SENSOR_FIELDS, SURFACES
+from gra_controller.adaptive_laws import AdaptiveGains
 from gra_controller.base import (
     checked_vector,
     command_limit,
-    reference_row,
+    model_row,
     sensor_index,
 )
 from gra_controller.reference import (
@@ -90,8 +97,10 @@ from gra_controller.reference import (
     design_gust,
     design_reference,
 )
+from gra_design.cache import cached_design
 from gra_design.design_model import TRACKED, DesignModel, SampledDesign, checked_design_args
-from gra_design.linear import DesignError, dlyap
+from gra_design.linear import DesignError, all_finite, dlyap
+from gra_design.scalar import clip
 
 
 class ControllerError(DesignError):
@@ -165,11 +174,6 @@ class FTCParams:
         return load(cls, values, "controller.ftc", error=ControllerError)
 
 
-def _project(delta: np.ndarray, radius: float) -> np.ndarray:
-    norm = float(np.linalg.norm(delta))
-    return delta if norm <= radius else delta * (radius / norm)
-
-
 @dataclass(frozen=True, eq=False)
 class FTCDesign:
     """The designed FTC law, fixed for a run: M, the initial gains of Theorem 2, ``P_mp`` and
@@ -223,12 +227,24 @@ def design_ftc(design_model: DesignModel, dt: float,
                params: FTCParams | None = None) -> FTCDesign:
     """Design M, the initial gains of Theorem 2, ``P_mp`` and the allocation metric.
 
+    Computed once per design model, parameters and ``dt``, then read from the disk cache
+    (:mod:`gra_design.cache`); the reference design inside has its own entry.
+
     Raises
     ------
     ControllerError
         On bad arguments or a failed reference design.
     """
     dm, dt, p = checked_design_args(design_model, dt, params, FTCParams, ControllerError)
+    designed, _, _ = cached_design(
+        "ftc", FTCDesign, dm, dt, p, lambda: _design_ftc(dm, dt, p),
+        modules=(__name__, "gra_controller.reference", "gra_controller.base"),
+        rebuild={"reference": lambda: design_reference(dm, dt, p.reference)})
+    return designed
+
+
+def _design_ftc(dm: DesignModel, dt: float, p: FTCParams) -> FTCDesign:
+    """:func:`design_ftc` on checked arguments, without the cache."""
     try:
         ref = design_reference(dm, dt, p.reference)
         Dp, _ = dm.gust_reconstruction(p.sensor_std)
@@ -290,6 +306,14 @@ class FTCController:
 
     Build it with :meth:`design` (or from an :class:`FTCDesign`).
 
+    **Fallback.**  When an adaptive law diverges -- a fault estimate (Eqs. 20-21) arrives NaN
+    or inf, or a gain update (Eqs. 22-25) is not finite, which is the only way a gain can leave
+    its projection set -- the controller sees it in the same step and falls back for the rest
+    of the run to the reference-model gains (Theorem 2's initial gains, no more adaptation);
+    a non-finite fault estimate is replaced by the healthy one (``l = 1``, ``f = 0``), so the
+    command is then the reference-model law ``G_e(0) e + G_m(0) x_m = G x_hat``.
+    :attr:`fallback`, :attr:`fallback_reason` and :attr:`fallback_step` say what happened.
+
     Parameters
     ----------
     designed : FTCDesign
@@ -305,7 +329,16 @@ class FTCController:
                                   f"{type(designed).__name__}")
         self.designed = designed
         self.ref = ReferenceModel(designed.reference)
+        self.gains = AdaptiveGains(designed)
         self._r = np.array([designed.params.theta_r, designed.params.alpha_r])
+        self._r_list = self._r.tolist()
+        dm = designed.dm
+        self._Dp_S = (designed.Dp @ dm.S_meas)[0]
+        self._Dp_C = (designed.Dp @ dm.C_s)[0]
+        self._yr = designed.yr_index.tolist()
+        # (sensors, x_hat, surfaces): properties of dm, read once.
+        self._sizes = (len(SENSOR_FIELDS), dm.n_p, dm.n_u)
+        self._n_x = dm.n_x
         self.reset()
 
     @classmethod
@@ -321,23 +354,35 @@ class FTCController:
 
     # -- state ----------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Initial gains, M at trim, integral states zero."""
-        d = self.designed
-        self.G_e = d.G_e0.copy()
-        self.G_m = d.G_m0.copy()
-        self.G_f = d.G_f0.copy()
-        self.G_d = np.zeros(d.dm.n_u)
-        self._x_c = np.zeros(d.dm.n_c)
-        self.u_prev = np.zeros(d.dm.n_u)
+        """Initial gains, M at trim, integral states zero, no fallback."""
+        n_u, n_c = self.designed.dm.n_u, self.designed.dm.n_c
+        self.gains.reset()
+        self._x_c = [0.0] * n_c
+        self._u_prev = [0.0] * n_u
         self.ref.reset()
+        self.ref.set_command(self._r)
         self.saturated = False
         self.w_hat = 0.0
-        self.rho = np.zeros(d.dm.n_u)
+        self.fallback = False
+        self.fallback_reason = ""
+        self.fallback_step: int | None = None
+
+    G_e = property(lambda self: self.gains.G_e, doc="Current ``G_e`` (Eq. 22).")
+    G_m = property(lambda self: self.gains.G_m, doc="Current ``G_m`` (Eq. 23).")
+    G_f = property(lambda self: self.gains.G_f, doc="Current ``G_f`` (Eq. 24).")
+    G_d = property(lambda self: self.gains.G_d, doc="Current ``G_d`` (Eq. 25).")
+    rho = property(lambda self: self.gains.rho.copy(),
+                   doc="``rho`` of the last adaptation, before the dead zone.")
 
     @property
     def x_c(self) -> np.ndarray:
         """Integral states for the *next* step (what the observer needs)."""
-        return self._x_c.copy()
+        return np.array(self._x_c)
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        """The command of the last step."""
+        return np.array(self._u_prev)
 
     @property
     def reference_command(self) -> np.ndarray:
@@ -352,6 +397,8 @@ class FTCController:
             If either value is not finite.
         """
         self._r = checked_vector("r", [theta_r, alpha_r], 2, ControllerError)
+        self._r_list = self._r.tolist()
+        self.ref.set_command(self._r)
 
     def gain_norms(self) -> dict[str, float]:
         """Frobenius norms of the gains and of their departures from the initial values."""
@@ -364,6 +411,20 @@ class FTCController:
             "dG_f": float(np.linalg.norm(self.G_f - d.G_f0)),
         }
 
+    def health(self) -> dict[str, str]:
+        """The fallback state for ``/diagnostics``: ``fallback`` (``true``/``false``) and, once
+        it happened, ``fallback_reason`` and ``fallback_step``."""
+        if not self.fallback:
+            return {"fallback": "false"}
+        return {"fallback": "true", "fallback_reason": self.fallback_reason,
+                "fallback_step": str(self.fallback_step)}
+
+    def _fall_back(self, k: int, reason: str) -> None:
+        """Switch to the reference-model gains for good (class docstring)."""
+        if not self.fallback:
+            self.fallback, self.fallback_reason, self.fallback_step = True, reason, int(k)
+        self.gains.reset()
+
     # -- law ------------------------------------------------------------------------------------
     def allocate(self, l_hat: np.ndarray, v: np.ndarray, fa_hat: np.ndarray) -> np.ndarray:
         """Commands that best give the deflections ``v`` with effectiveness ``l_hat``.
@@ -372,12 +433,46 @@ class FTCController:
         the part of ``|fa_hat|`` beyond ``trust_f0`` (a surface that does not go where it is
         told is not trusted to cancel its own offset: the others do it).
         """
-        p = self.designed.params
-        L = np.diag(l_hat)
-        N = self.designed.N_alloc
-        excess = np.maximum(np.abs(fa_hat) - p.trust_f0, 0.0) / p.trust_f1
-        ridge = np.diag(N) * (p.alloc_eps * (1.0 - l_hat) ** 2 + p.trust_gain * excess**2)
-        return np.linalg.solve(L @ N @ L + np.diag(ridge), L @ N @ v)
+        return np.array(self.gains.allocate(*(np.asarray(a, dtype=float).tolist()
+                                              for a in (l_hat, v, fa_hat))))
+
+    def _checked(self, y_meas: Any, x_hat: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``y_meas`` (10) and ``x_hat`` (n_p) as float arrays; a size test and one sum each,
+        the detailed check (which names the bad entry) only when those fail."""
+        n_y, n_p = self._sizes[0], self._sizes[1]
+        if not (isinstance(y_meas, np.ndarray) and y_meas.shape == (n_y,)
+                and y_meas.dtype == np.float64 and all_finite(y_meas)):
+            y_meas = checked_vector("y_meas", y_meas, n_y, ControllerError)
+        if not (isinstance(x_hat, np.ndarray) and x_hat.shape == (n_p,)
+                and x_hat.dtype == np.float64 and all_finite(x_hat)):
+            x_hat = checked_vector("x_hat", x_hat, n_p, ControllerError)
+        return y_meas, x_hat
+
+    def _estimates(self, k: int, l_hat: Any,
+                   fa_hat: Any) -> tuple[list[float], list[float], bool]:
+        """``(l_hat clipped to [0, 1], fa_hat, usable)``; a non-finite estimate is replaced by
+        the healthy one and triggers the fallback (class docstring).
+
+        Raises
+        ------
+        ControllerError
+            If an estimate does not have three entries or is not numeric.
+        """
+        n_u = self._sizes[2]
+        lists = []
+        for name, value in (("l_hat", l_hat), ("fa_hat", fa_hat)):
+            if not (isinstance(value, np.ndarray) and value.shape == (n_u,)):
+                value = _as_floats(name, value, n_u)
+            lists.append(value.tolist())
+        l_list, f_list = lists
+        if not (math.isfinite(sum(l_list)) and math.isfinite(sum(f_list))):
+            for name, values in (("l_hat", l_list), ("fa_hat", f_list)):
+                bad = next((i for i, v in enumerate(values) if not math.isfinite(v)), None)
+                if bad is not None:
+                    self._fall_back(k, f"non-finite fault estimate {name}[{SURFACES[bad]}] = "
+                                       f"{values[bad]}")
+                    return [1.0] * n_u, [0.0] * n_u, False
+        return [clip(v, 0.0, 1.0) for v in l_list], f_list, True
 
     def step(
         self,
@@ -390,63 +485,67 @@ class FTCController:
         """One control step (module docstring); returns ``(u_cmd, reference_row)``.
 
         The row follows ``REFERENCE_FIELDS``; its ``x_c`` entries are the integral states for
-        the next step (after this step's integration), as :attr:`x_c` then returns.
+        the next step (after this step's integration), as :attr:`x_c` then returns.  Every
+        product goes into a preallocated buffer, in the order of the module docstring's
+        formulas.
 
         Raises
         ------
         ControllerError
-            On missing observer inputs, wrong shapes or non-finite values.
+            On missing observer inputs, wrong shapes, or non-finite sensors or state estimate
+            (non-finite fault estimates make it fall back instead: class docstring).
         """
-        d = self.designed
-        dm, p, dt = d.dm, d.params, d.dt
         if x_hat is None or l_hat is None or fa_hat is None:
             raise ControllerError("the FTC controller needs x_hat, l_hat and fa_hat from the "
                                   "observer")
-        y_all = checked_vector("y_meas", y_meas, len(SENSOR_FIELDS), ControllerError)
-        x_hat = checked_vector("x_hat", x_hat, dm.n_p, ControllerError)
-        l_hat = np.clip(checked_vector("l_hat", l_hat, dm.n_u, ControllerError), 0.0, 1.0)
-        fa_hat = checked_vector("fa_hat", fa_hat, dm.n_u, ControllerError)
-        y_s = dm.S_meas @ y_all
-        self.w_hat = w_hat = float((d.Dp @ (y_s - dm.C_s @ x_hat[dm.sx]))[0])
-        x_m = self.ref.x_m
-        e = x_m - x_hat
-        f_m = (l_hat - 1.0) * self.u_prev
-        u_nom = (self.G_e @ e + self.G_m @ x_m + (self.G_f - d.G_f0) @ f_m + self.G_d)
-        u_free = self.allocate(l_hat, u_nom - fa_hat, fa_hat)
-        u = np.clip(u_free, -p.u_max, p.u_max)
-        self.saturated = bool(np.any(u != u_free))
-        frozen = p.antiwindup and self.saturated
-        if not frozen:
-            self._adapt(e, x_m, f_m)
-            self._x_c = self._x_c + dt * (self._r - y_all[d.yr_index])
-        theta_m, q_m, alpha_m = self.ref.outputs(w_hat)
-        row = reference_row({"theta_m": theta_m, "q_m": q_m, "alpha_m": alpha_m,
-                             "theta_r": self._r[0], "alpha_r": self._r[1],
-                             "x_c_theta": self._x_c[0], "x_c_alpha": self._x_c[1]})
-        self.ref.step(w_hat, self._r)
-        self.u_prev = u.copy()
-        return u, row
-
-    def _adapt(self, e: np.ndarray, x_m: np.ndarray, f_m: np.ndarray) -> None:
         d = self.designed
-        p, dt = d.params, d.dt
-        rho = d.rho_map @ e
-        self.rho = rho
-        mag = float(np.linalg.norm(rho))
-        if mag <= p.deadzone:
-            rho = np.zeros_like(rho)
-        else:
-            rho = rho * (1.0 - p.deadzone / mag)
-        leak = dt * p.sigma
-        dG_e = (self.G_e - d.G_e0) * (1.0 - leak)
-        Pe, Px = d.P_mp @ e, d.P_mp @ x_m
-        dG_e += dt * p.gamma_e * np.outer(rho, Pe) / (d.phi_ref2 + float(e @ Pe))
-        dG_m = (self.G_m - d.G_m0) * (1.0 - leak)
-        dG_m += dt * p.gamma_m * np.outer(rho, Px) / (d.phi_ref2 + float(x_m @ Px))
-        dG_f = (self.G_f - d.G_f0) * (1.0 - leak)
-        dG_f += dt * p.gamma_f * np.outer(rho, f_m) / (d.f_ref2 + float(f_m @ f_m))
-        G_d = self.G_d * (1.0 - leak) + dt * p.gamma_d * rho
-        self.G_e = d.G_e0 + _project(dG_e, p.radius * float(np.linalg.norm(d.G_e0)))
-        self.G_m = d.G_m0 + _project(dG_m, p.radius * float(np.linalg.norm(d.G_m0)))
-        self.G_f = d.G_f0 + _project(dG_f, 1.0)
-        self.G_d = _project(G_d, p.u_max)
+        p = d.params
+        y_all, x_hat = self._checked(y_meas, x_hat)
+        l_list, f_list, usable = self._estimates(k, l_hat, fa_hat)
+        # w_hat = D_p (y_s - C_s x_hat) with D_p folded into both products (two dots).
+        self.w_hat = w_hat = float(self._Dp_S.dot(y_all) - self._Dp_C.dot(x_hat[: self._n_x]))
+        if not math.isfinite(w_hat):
+            raise ControllerError(f"gust estimate w_hat is not finite ({w_hat}): the state "
+                                  "estimate is beyond the float range")
+        gains = self.gains
+        x_m = self.ref.x_m
+        np.subtract(x_m, x_hat, out=gains.e)
+        gains.x_m[:] = x_m
+        gains.f_m[:] = [(li - 1.0) * up for li, up in zip(l_list, self._u_prev, strict=True)]
+        u_nom = gains.command().tolist()
+        if usable:
+            v = [a - b for a, b in zip(u_nom, f_list, strict=True)]
+            u_free = list(gains.allocate(l_list, v, f_list))
+        else:  # healthy estimates: the allocation is the identity
+            u_free = u_nom
+        u_max = p.u_max
+        u = [clip(v, -u_max, u_max) for v in u_free]
+        self.saturated = u[0] != u_free[0] or u[1] != u_free[1] or u[2] != u_free[2]
+        if not (p.antiwindup and self.saturated):
+            if not self.fallback:
+                reason = gains.adapt()
+                if reason is not None:
+                    self._fall_back(k, reason)
+            self._x_c = [xc + d.dt * (ri - y_all[j])
+                         for xc, ri, j in zip(self._x_c, self._r_list, self._yr, strict=True)]
+        theta_m, q_m, alpha_m = self.ref.advance(w_hat)
+        row = model_row(theta_m, q_m, alpha_m, self._r_list, self._x_c)
+        self._u_prev = u
+        return np.array(u), row
+
+
+def _as_floats(name: str, value: Any, size: int) -> np.ndarray:
+    """``value`` as a float vector of ``size`` entries (finite or not).
+
+    Raises
+    ------
+    ControllerError
+        If it is not numeric or has another size.
+    """
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ControllerError(f"{name} is not numeric: {exc}") from None
+    if arr.size != size:
+        raise ControllerError(f"{name} must have {size} entries, got {arr.size}")
+    return arr

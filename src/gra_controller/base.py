@@ -51,6 +51,20 @@ def reference_row(values: Mapping[str, float]) -> np.ndarray:
     return np.array([float(values[f]) for f in REFERENCE_FIELDS])
 
 
+#: :func:`model_row`'s arguments, and which of them goes to each ``REFERENCE_FIELDS`` entry.
+_MODEL_ROW_ARGS = ("theta_m", "q_m", "alpha_m", "theta_r", "alpha_r", "x_c_theta", "x_c_alpha")
+_MODEL_ROW = [_MODEL_ROW_ARGS.index(f) for f in REFERENCE_FIELDS]
+_IN_ORDER = _MODEL_ROW == list(range(len(_MODEL_ROW)))
+
+
+def model_row(theta_m: float, q_m: float, alpha_m: float, r: list[float],
+              x_c: list[float]) -> np.ndarray:
+    """:func:`reference_row` of a controller with a reference model, from positional values
+    (the per-step form: no mapping to build)."""
+    values = (theta_m, q_m, alpha_m, r[0], r[1], x_c[0], x_c[1])
+    return np.array(values if _IN_ORDER else [values[i] for i in _MODEL_ROW])
+
+
 def reference_row_without_model(theta_r: float = 0.0, alpha_r: float = 0.0) -> np.ndarray:
     """Row for controllers without a reference model: NaN model outputs, ``r``, zero ``x_c``."""
     nan = float("nan")

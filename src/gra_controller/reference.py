@@ -30,6 +30,7 @@ import numpy as np
 
 from gra_contract.config import setting, validate
 from gra_controller.base import checked_vector
+from gra_design.cache import cached_design
 from gra_design.design_model import DesignModel, checked_design_args
 from gra_design.linear import (
     DesignError,
@@ -165,12 +166,22 @@ def design_reference(design_model: DesignModel, dt: float,
                      params: ReferenceParams | None = None) -> ReferenceDesign:
     """Solve the LQR of Eq. 4 on the sampled loop and build M (Eq. 5).
 
+    Computed once per design model, parameters and ``dt``, then read from the disk cache
+    (:mod:`gra_design.cache`).
+
     Raises
     ------
     ReferenceError
         On bad arguments, or if the Riccati equation has no stabilising solution.
     """
     dm, dt, p = checked_design_args(design_model, dt, params, ReferenceParams, ReferenceError)
+    designed, _, _ = cached_design("reference", ReferenceDesign, dm, dt, p,
+                                   lambda: _design_reference(dm, dt, p), modules=(__name__,))
+    return designed
+
+
+def _design_reference(dm: DesignModel, dt: float, p: ReferenceParams) -> ReferenceDesign:
+    """:func:`design_reference` on checked arguments, without the cache."""
     sd = dm.sampled(dt)
     peaks = open_loop_peaks(dm, dt, ("rbm", "rtm"), p.gust_w0, p.gust_length)
     s_rbm = p.s_rbm if p.s_rbm is not None else max(peaks["rbm"], 1e-9)
@@ -255,16 +266,34 @@ class ReferenceModel:
         return dict(self.designed.report)
 
     def reset(self) -> None:
-        """M back to trim."""
-        self.x_m = np.zeros(self.designed.dm.n_p)
+        """M back to trim, command ``r = 0`` (:meth:`set_command`)."""
+        d = self.designed
+        n = d.dm.n_p
+        rows = [d.outputs[nm] for nm in ("theta", "q", "alpha")]
+        # Eq. 5 and its outputs in one product over [x_m; w_hat; 1]:
+        #   [x_m(k+1); y_m(k)] = [[A_m, B_w, B_r r], [C_m, D_g, 0]] [x_m(k); w_hat; 1]
+        self._M = np.zeros((n + len(rows), n + 2))
+        self._M[:n, :n] = d.A_m
+        self._M[:n, n] = d.Gw[:, 0]
+        for i, (c, dw) in enumerate(rows):
+            self._M[n + i, :n] = c
+            self._M[n + i, n] = dw
+        self._z = [np.zeros(n + 2), np.zeros(n + 2)]  # [x_m; w_hat; 1], this step and next
+        for z in self._z:
+            z[-1] = 1.0
+        self.x_m = self._z[0][:n]
+        self._out = np.empty(n + len(rows))
+
+    def set_command(self, r: np.ndarray) -> None:
+        """Hold the command ``r`` (rad, checked by the caller) for the coming :meth:`advance`
+        calls: ``B_r r`` of Eq. 5 computed once per command, not per step."""
+        self._M[: self.x_m.size, -1] = self.designed.Gr @ np.asarray(r, dtype=float)
 
     def outputs(self, w_hat: float) -> tuple[float, float, float]:
         """``(theta_m, q_m, alpha_m)`` of the current state (Eq. 5, ``y_m = C_m x_m + D_g w``)."""
-        vals = []
-        for nm in ("theta", "q", "alpha"):
-            c, d = self.designed.outputs[nm]
-            vals.append(float(c @ self.x_m + d * w_hat))
-        return vals[0], vals[1], vals[2]
+        n = self.x_m.size
+        theta, q, alpha = (self._M[n:, : n + 1] @ np.append(self.x_m, w_hat)).tolist()
+        return theta, q, alpha
 
     def step(self, w_hat: float, r: np.ndarray) -> np.ndarray:
         """Advance M one step with gust estimate ``w_hat`` (m/s) and command ``r`` (rad).
@@ -278,7 +307,24 @@ class ReferenceModel:
         """
         if not math.isfinite(w_hat):
             raise ReferenceError(f"w_hat must be finite, got {w_hat!r}")
-        d = self.designed
-        r = checked_vector("r", r, d.dm.n_c, ReferenceError)
-        self.x_m = d.A_m @ self.x_m + d.Gw[:, 0] * w_hat + d.Gr @ r
+        self.set_command(checked_vector("r", r, self.designed.dm.n_c, ReferenceError))
+        self.advance(w_hat)
         return self.x_m.copy()
+
+    def advance(self, w_hat: float) -> tuple[float, float, float]:
+        """:meth:`step` for a finite ``w_hat`` and the command of :meth:`set_command`; returns
+        :meth:`outputs` of the state it leaves (the same product gives both).
+
+        :attr:`x_m` alternates between two buffers, so an ``x_m`` kept from before the last
+        call is overwritten by the next one (read it, or copy it).
+        """
+        n = self.x_m.size
+        z, z_next = self._z
+        z[n] = w_hat
+        out = self._out
+        np.matmul(self._M, z, out=out)
+        z_next[:n] = out[:n]
+        self._z = [z_next, z]
+        self.x_m = z_next[:n]
+        theta, q, alpha = out[n:].tolist()
+        return theta, q, alpha

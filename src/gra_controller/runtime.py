@@ -21,10 +21,6 @@ _N = len(SURFACES)
 
 def make_controller(scenario: Scenario, dm: DesignModel, mode: str):
     """Design the controller core named ``mode`` from the scenario's ``controller.<mode>``."""
-    from gra_controller.adaptive import FTCController, FTCParams
-    from gra_controller.openloop import OpenLoopController
-    from gra_controller.sof import SOFController, SOFParams
-
     if mode not in CONTROLLERS:
         raise ScenarioError(f"controller: must be one of {list(CONTROLLERS)}, got {mode!r}")
     section: dict[str, Any] = dict(scenario.controller.get(mode) or {})
@@ -33,11 +29,19 @@ def make_controller(scenario: Scenario, dm: DesignModel, mode: str):
         raise ScenarioError(f"controller: unknown section(s) {sorted(unknown)}; "
                             f"expected {list(CONTROLLERS)}")
     ref = {"theta_r": scenario.theta_r, "alpha_r": scenario.alpha_r}
+    # Each core imported only when it is the one asked for (the SOF's optimiser is slow to
+    # import, and a run with a cached design needs none of it).
     if mode == "ftc":
+        from gra_controller.adaptive import FTCController, FTCParams
+
         params = FTCParams.from_mapping({**section, **ref, "sensor_std": sensor_std(scenario)})
         return FTCController.design(dm, scenario.dt, params)
     if mode == "sof":
+        from gra_controller.sof import SOFController, SOFParams
+
         return SOFController.design(dm, scenario.dt, SOFParams.from_mapping(section))
+    from gra_controller.openloop import OpenLoopController
+
     return OpenLoopController(**ref)
 
 
@@ -56,24 +60,34 @@ class ControllerRuntime:
     def on_estimates(self, sensors_row: np.ndarray, state_row: np.ndarray,
                      faults_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Command and reference rows for the current step."""
-        for topic, row in ((SENSORS, sensors_row), (OBSERVER_STATE, state_row),
-                           (OBSERVER_FAULTS, faults_row)):
-            check_step(topic, row, self.k)
-        k, t = self.k, float(sensors_row[1])
+        k = self.k
+        check_step(SENSORS, sensors_row, k)
+        check_step(OBSERVER_STATE, state_row, k)
+        check_step(OBSERVER_FAULTS, faults_row, k)
+        t = float(sensors_row[1])
         u, reference = self.core.step(
             k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N], faults_row[2 + _N :]
         )
         # The reference row carries x_c for the next step: the core has already advanced it.
-        head = np.array([k, t], dtype=float)
         self.k += 1
-        return np.concatenate([head, u]), np.concatenate([head, reference])
+        return _row(k, t, u), _row(k, t, reference)
 
     def status(self) -> dict[str, str]:
-        """Controller health for /diagnostics."""
+        """Controller health for /diagnostics: the mode, the gain norms of an adaptive core and
+        whether it fell back to its reference-model gains (``fallback``, ``fallback_reason``,
+        ``fallback_step``; always ``fallback: false`` for the static laws)."""
         out = {"mode": self.mode}
         norms = getattr(self.core, "gain_norms", None)
         if callable(norms):
             out.update({f"gain_{k}": f"{v:.6g}" for k, v in norms().items()})
+        health = getattr(self.core, "health", None)
+        out.update(health() if callable(health) else {"fallback": "false"})
         return out
 
 
+def _row(k: int, t: float, values: np.ndarray) -> np.ndarray:
+    """A contract row ``[k, t, values...]``."""
+    row = np.empty(2 + values.size)
+    row[0], row[1] = k, t
+    row[2:] = values
+    return row

@@ -18,18 +18,16 @@ the open-loop aircraft has a neutral pitch/flight-path mode, so the undiscounted
 ``scipy.optimize.minimize`` (BFGS, bounded iterations) does the search on ``K`` scaled by
 the sensors' open-loop RMS.
 
-The tuned ``K`` is cached on disk, keyed by a hash of the model matrices, the sensor subset,
-the weights and this module's version, under ``$GRA_SIL_CACHE`` or ``$XDG_CACHE_HOME/gra-sil``
-or ``~/.cache/gra-sil``; the optimisation is deterministic, so a cache hit and a fresh run give
-the same ``K`` (a corrupt or foreign cache file is ignored and rewritten).
+The design is cached on disk like every design (:mod:`gra_design.cache`: keyed by the model,
+the parameters, the step and this module's source), and the tuned ``K`` once more per H2
+problem; the optimisation is deterministic, so a cache hit and a fresh run give the same ``K``
+(a corrupt or foreign cache file is ignored and rewritten).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
+import dataclasses
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -37,7 +35,6 @@ from typing import Any
 
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
-from scipy.optimize import minimize
 
 from gra_contract.config import load, setting, validate
 from gra_contract.topics import SENSOR_FIELDS
@@ -48,10 +45,10 @@ from gra_controller.base import (
     reference_row_without_model,
     sensor_index,
 )
+from gra_design.cache import cache_root, cached, cached_design
 from gra_design.design_model import DesignModel, checked_design_args
-from gra_design.linear import DesignError, spectral_radius
+from gra_design.linear import DesignError, all_finite, spectral_radius
 
-SOF_VERSION = "sof-h2-1"
 _STABILITY_TOL = 1e-6  # rad/s
 _ZETA_MIN = 0.02
 DEFAULT_SENSORS: tuple[str, ...] = ("alpha_nose", "q", "n_z", "a_z_wing", "theta_wing")
@@ -126,16 +123,6 @@ class SOFParams:
         return load(cls, values, "controller.sof", error=SOFError)
 
 
-def cache_root(override: str | None = None) -> Path:
-    """The SOF cache directory (module docstring)."""
-    if override:
-        return Path(override)
-    if os.environ.get("GRA_SIL_CACHE"):
-        return Path(os.environ["GRA_SIL_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "gra-sil"
-
-
 @dataclass
 class _Problem:
     """The H2 problem: ``A_cl = A0 + B0 K C0``, ``C_z = Cz0 + Dzu K C0``."""
@@ -202,7 +189,12 @@ class SOFDesign:
 
 def design_sof(design_model: DesignModel, dt: float,
                params: SOFParams | None = None) -> SOFDesign:
-    """Tune ``K`` (or load it from the cache).
+    """Tune ``K`` (or load the design from the cache).
+
+    Two cache entries (:mod:`gra_design.cache`, under ``params.cache_dir`` when given): the
+    whole design per design model, parameters and ``dt`` (``sof-*``), and the tuned gain per
+    H2 problem (``sofgain-*``), which does not depend on ``dt``, so a new rate only redoes the
+    sampled-loop check.  The report's ``cache_hit`` and ``cache_file`` are the design entry's.
 
     Raises
     ------
@@ -211,19 +203,34 @@ def design_sof(design_model: DesignModel, dt: float,
         gain does not stabilise the sampled loop.
     """
     dm, dt, p = checked_design_args(design_model, dt, params, SOFParams, SOFError)
+    root = cache_root(p.cache_dir) if p.use_cache else None
+    designed, hit, path = cached_design(
+        "sof", SOFDesign, dm, dt, p, lambda: _design_sof(dm, dt, p, root),
+        key_params=_tuning_params(p), root=root, modules=_MODULES)
+    report = {**designed.report, "cache_hit": hit, "cache_file": str(path)}
+    return dataclasses.replace(designed, report=report)
+
+
+_MODULES = (__name__, "gra_controller.base")
+
+
+def _tuning_params(p: SOFParams) -> dict[str, Any]:
+    """The parameters the design depends on (not where its cache lives)."""
+    return {k: v for k, v in asdict(p).items() if k not in ("cache_dir", "use_cache")}
+
+
+def _design_sof(dm: DesignModel, dt: float, p: SOFParams, root: Path | None) -> SOFDesign:
+    """:func:`design_sof` on checked arguments, the tuned gain from its own cache entry."""
     prob = _problem(dm, p)
-    path = cache_root(p.cache_dir) / f"sof-{_cache_key(prob, p)}.npz"
-    hit = _load(path, prob.shape) if p.use_cache else None
-    if hit is None:
-        K, info = _optimise(prob, p.max_iter)
-        if p.use_cache:
-            _save(path, K, info)
-    else:
-        K, info = hit
+    (K, info), gain_hit, _ = cached(
+        "sofgain", (prob.A0, prob.B0, prob.C0, prob.E, prob.Cz0, prob.Dzu, _tuning_params(p)),
+        lambda: _optimise(prob, p.max_iter),
+        pack=lambda gain: {"K": gain[0], "info": gain[1]},
+        unpack=lambda stored: (stored["K"], stored["info"]), root=root, modules=_MODULES)
     rho_sampled = _sampled_radius(dm, dt, p.sensors, K)
     A_cl, _ = prob.closed(K)
     report = {
-        **info, "cache_hit": hit is not None, "cache_file": str(path),
+        **info, "gain_cache_hit": gain_hit,
         "closed_loop_decay_rad_s": float(-np.max(np.linalg.eigvals(A_cl).real)),
         "sampled_spectral_radius": rho_sampled, "sensors": list(p.sensors),
     }
@@ -321,6 +328,9 @@ def _optimise(prob: _Problem, max_iter: int) -> tuple[np.ndarray, dict[str, Any]
         J, g = prob.cost_grad(z * ks)
         return J * scale, g * ks * scale
 
+    # Imported here: scipy.optimize takes ~0.2 s to import, and a cached design never needs it.
+    from scipy.optimize import minimize
+
     # BFGS rather than L-BFGS-B: the latter's first unit step lands outside the stability
     # region and it then stops at K = 0; BFGS's line search backs off from the barrier.
     res = minimize(fun, x0, jac=True, method="BFGS",
@@ -348,42 +358,6 @@ def _sampled_radius(dm: DesignModel, dt: float, sensors: tuple[str, ...],
         raise SOFError(f"SOF gain does not stabilise the sampled loop at dt={dt:g} "
                        f"(spectral radius {rho:.6f})")
     return rho
-
-
-# -- cache ------------------------------------------------------------------------------------
-def _cache_key(prob: _Problem, params: SOFParams) -> str:
-    """Hash of the problem matrices, the tuning parameters and :data:`SOF_VERSION`."""
-    h = hashlib.sha256()
-    for arr in (prob.A0, prob.B0, prob.C0, prob.E, prob.Cz0, prob.Dzu):
-        h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
-        h.update(str(arr.shape).encode())
-    p = {k: v for k, v in asdict(params).items() if k not in ("cache_dir", "use_cache")}
-    h.update(json.dumps({"params": p, "version": SOF_VERSION}, sort_keys=True,
-                        default=str).encode())
-    return h.hexdigest()[:24]
-
-
-def _load(path: Path, shape: tuple[int, int]) -> tuple[np.ndarray, dict[str, Any]] | None:
-    """The cached ``(K, info)``, or ``None`` if missing, unreadable or of the wrong shape."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            K = np.array(data["K"], dtype=float)
-            info = json.loads(str(data["info"]))
-    except (OSError, KeyError, ValueError):
-        return None
-    if K.shape != shape or not np.all(np.isfinite(K)):
-        return None
-    return K, info
-
-
-def _save(path: Path, K: np.ndarray, info: dict[str, Any]) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, K=K, info=np.array(json.dumps(info, default=float)))
-        os.replace(tmp, path)
-    except OSError:
-        pass  # a read-only cache only costs a re-optimisation next time
 
 
 class SOFController(StaticLaw):
@@ -444,6 +418,9 @@ class SOFController(StaticLaw):
             If ``y_meas`` does not have 10 finite entries.
         """
         d = self.designed
-        y = checked_vector("y_meas", y_meas, len(SENSOR_FIELDS), SOFError)
+        y = y_meas
+        if not (isinstance(y, np.ndarray) and y.shape == (len(SENSOR_FIELDS),)
+                and y.dtype == np.float64 and all_finite(y)):
+            y = checked_vector("y_meas", y_meas, len(SENSOR_FIELDS), SOFError)
         u = np.clip(d.K @ y[d.index], -d.params.u_max, d.params.u_max)
         return u, self._row.copy()

@@ -15,13 +15,14 @@ with the command u_c held over each step (zero-order hold).  The paper gives the
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from gra_contract.config import load, setting, validate
+from gra_design.scalar import clip
 
 
 class ActuatorError(ValueError):
@@ -104,25 +105,40 @@ def servo_step(
     command = np.asarray(command, dtype=float)
     if delta.shape != command.shape:
         raise ActuatorError(f"delta shape {delta.shape} differs from command {command.shape}")
-    dt = _step(dt)
-    w, rate, stop = params.omega, params.max_rate, params.max_deflection
-    # Three surfaces: scalar arithmetic is several times faster than numpy on 3-vectors.
-    out = [
-        min(max(d + _lag_change(u - d, w, rate, dt), -stop), stop)
-        for d, u in zip(delta.ravel().tolist(), command.ravel().tolist(), strict=True)
-    ]
+    out = servo_floats(delta.ravel().tolist(), command.ravel().tolist(), params, _step(dt))
     return np.array(out).reshape(delta.shape)
 
 
-def _lag_change(err: float, w: float, rate: float, dt: float) -> float:
-    """Travel over ``dt`` of the rate-limited lag from error ``err`` (see :func:`servo_step`)."""
-    mag = abs(err)
-    e_star = rate / w
-    if mag <= e_star:
-        return -err * math.expm1(-w * dt)
-    t1 = (mag - e_star) / rate
-    travel = rate * dt if t1 >= dt else (mag - e_star) - e_star * math.expm1(-w * (dt - t1))
-    return math.copysign(travel, err)
+def servo_floats(delta: list[float], command: list[float], params: Any,
+                 dt: float) -> list[float]:
+    """:func:`servo_step` on plain floats, unchecked (:func:`servo_stepper` for a loop)."""
+    return servo_stepper(params, dt)(delta, command)
+
+
+def servo_stepper(params: Any, dt: float) -> Callable[[list[float], list[float]], list[float]]:
+    """:func:`servo_step` as a per-step function of plain floats, its constants computed once:
+    ``advance(delta, command) -> new delta`` (three surfaces: scalar arithmetic is several
+    times faster than numpy on 3-vectors).  ``params`` is an :class:`ActuatorParams` or
+    anything with ``omega``, ``max_rate`` and ``max_deflection``."""
+    w, rate, stop = float(params.omega), float(params.max_rate), float(params.max_deflection)
+    e_star, lag, full = rate / w, math.expm1(-w * dt), rate * dt
+    expm1, copysign = math.expm1, math.copysign
+
+    def advance(delta: list[float], command: list[float]) -> list[float]:
+        out = []
+        for d, u in zip(delta, command, strict=True):
+            err = u - d
+            mag = abs(err)
+            if mag <= e_star:  # linear lag
+                change = -err * lag
+            else:  # at the rate limit for t1, then (if t1 < dt) the lag from e*
+                t1 = (mag - e_star) / rate
+                travel = full if t1 >= dt else (mag - e_star) - e_star * expm1(-w * (dt - t1))
+                change = copysign(travel, err)
+            out.append(min(max(d + change, -stop), stop))
+        return out
+
+    return advance
 
 
 def follow_target(
@@ -135,9 +151,29 @@ def follow_target(
     than the rate limit and no further than the stops.
     """
     previous = np.asarray(previous, dtype=float)
-    step = params.max_rate * _step(dt)
-    moved = previous + np.clip(np.asarray(target, dtype=float) - previous, -step, step)
-    return np.clip(moved, -params.max_deflection, params.max_deflection)
+    target = np.broadcast_to(np.asarray(target, dtype=float), previous.shape)
+    out = follow_floats(previous.ravel().tolist(), target.ravel().tolist(), params, _step(dt))
+    return np.array(out).reshape(previous.shape)
+
+
+def follow_floats(previous: list[float], target: list[float], params: ActuatorParams,
+                  dt: float) -> list[float]:
+    """:func:`follow_target` on plain floats, unchecked (:func:`follow_stepper` for a loop)."""
+    return follow_stepper(params, dt)(previous, target)
+
+
+def follow_stepper(params: ActuatorParams,
+                   dt: float) -> Callable[[list[float], list[float]], list[float]]:
+    """:func:`follow_target` as a per-step function of plain floats, its limits computed
+    once: ``move(previous, target) -> new positions``."""
+    step = params.max_rate * dt
+    stop = params.max_deflection
+
+    def move(previous: list[float], target: list[float]) -> list[float]:
+        return [clip(p + clip(t - p, -step, step), -stop, stop)
+                for p, t in zip(previous, target, strict=True)]
+
+    return move
 
 
 def _step(dt: float) -> float:

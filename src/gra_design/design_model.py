@@ -219,6 +219,8 @@ class DesignModel:
     C_r: np.ndarray
     Dg_r: np.ndarray
     _cache: dict[float, SampledDesign] = field(default_factory=dict, repr=False, compare=False)
+    #: Values derived once per design model (e.g. its cache fingerprint, gra_design.cache).
+    memo: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     # -- construction -------------------------------------------------------------------------
     @classmethod

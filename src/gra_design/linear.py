@@ -7,6 +7,8 @@ and continuous-equivalent eigenvalues.  Everything is numpy/scipy only.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are, solve_discrete_lyapunov
 
@@ -33,6 +35,17 @@ def as_vector(name: str, value: object, size: int) -> np.ndarray:
         bad = int(np.argmin(np.isfinite(arr)))
         raise DesignError(f"{name} has a non-finite entry at index {bad}: {arr[bad]}")
     return arr
+
+
+def all_finite(v: np.ndarray) -> bool:
+    """False if the 1-D float array ``v`` holds a NaN or an inf -- or an entry beyond 1e154,
+    whose square overflows.
+
+    One dot product, the cheapest reduction: the per-step check of a vector, which a detailed
+    check such as :func:`as_vector` then explains (or, for such a huge but finite entry,
+    passes).
+    """
+    return math.isfinite(v.dot(v))
 
 
 def check_dt(dt: object) -> float:

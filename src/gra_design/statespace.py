@@ -225,8 +225,11 @@ class StateSpaceModel:
         m = self.n_inputs
         # The gust is one more held input of the same exponential, so u and w_g share it.
         Ad, inputs = zoh(self.A, np.hstack([self.B, self.Bg]), dt)
+        # Contiguous copies: a product with a strided block of the exponential costs a copy
+        # of the block at every call (same numbers, five times the time).
         return DiscreteModel(
-            Ad=Ad, Bd=inputs[:, :m], Bgd=inputs[:, m:], C=self.C.copy(), Dg=self.Dg.copy(), dt=dt,
+            Ad=np.ascontiguousarray(Ad), Bd=np.ascontiguousarray(inputs[:, :m]),
+            Bgd=np.ascontiguousarray(inputs[:, m:]), C=self.C.copy(), Dg=self.Dg.copy(), dt=dt,
         )
 
     # -- persistence ------------------------------------------------------------------------

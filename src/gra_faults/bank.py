@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from gra_contract.topics import SURFACES
-from gra_design.actuator import ActuatorError, ActuatorParams, follow_target, servo_step
+from gra_design.actuator import ActuatorError, ActuatorParams, follow_stepper, servo_stepper
 from gra_faults.faults import FaultError, FaultSpec
 
 _N = len(SURFACES)
@@ -54,6 +54,8 @@ class ActuatorBank:
             raise ActuatorError(f"dt must be a positive finite step in seconds, got {dt!r}")
         self.params = params
         self.dt = dt
+        self._servo = servo_stepper(params, dt)
+        self._follow = follow_stepper(params, dt)
         self.reset(t0)
 
     def reset(self, t0: float = 0.0) -> None:
@@ -64,14 +66,17 @@ class ActuatorBank:
         self._t0 = t0
         self._t_next = t0
         self._k_last: int | None = None
-        self._healthy = np.zeros(_N)
-        self._delta = np.zeros(_N)
-        self._rate = np.zeros(_N)
+        # Plain floats: the step works on three values (gra_design.scalar).
+        self._healthy = [0.0] * _N
+        self._delta = [0.0] * _N
+        self._rate = [0.0] * _N
         self._faults = [FaultSpec(s, "none") for s in SURFACES]
+        # Per surface, the active fault's truth code and l_i (Eq. 3), read every step.
+        self._codes = [(float(f.code), f.effectiveness) for f in self._faults]
         self._since: list[float | None] = [None] * _N
         self._pending: list[tuple[float, int, FaultSpec]] = []
         self._serial = 0
-        self._truth = np.tile([0.0, 1.0, 0.0], _N)
+        self._truth = [0.0, 1.0, 0.0] * _N
 
     @property
     def _tol(self) -> float:
@@ -114,7 +119,7 @@ class ActuatorBank:
         nyquist = 0.5 / self.dt
         if spec.kind in ("ofc_liquid", "ofc_solid") and spec.frequency >= nyquist:
             raise FaultError(
-                f"frequency {spec.frequency!r} Hz is at or above the Nyquist frequency "
+                f"frequency {spec.frequency:g} Hz is at or above the Nyquist frequency "
                 f"{nyquist:g} Hz of the {self.dt:g} s step"
             )
         if now is None:
@@ -124,8 +129,8 @@ class ActuatorBank:
             raise FaultError(f"now must be finite, got {now!r}")
         if spec.start_time < now - self.dt - self._tol:
             raise FaultError(
-                f"start_time {spec.start_time!r} s is more than one step ({self.dt:g} s) before "
-                f"the current time {now!r} s"
+                f"start_time {spec.start_time:g} s is more than one step ({self.dt:g} s) before "
+                f"the current time {now:g} s"
             )
         steps = max(0, math.ceil((spec.start_time - now) / self.dt - 1e-9))
         effective = max(now + steps * self.dt, self._t_next)
@@ -144,6 +149,7 @@ class ActuatorBank:
             i = SURFACES.index(spec.surface)
             self._faults[i] = spec
             self._since[i] = effective
+            self._codes[i] = (float(spec.code), spec.effectiveness)
 
     # -- stepping ---------------------------------------------------------------------------
     def step(self, k: int, t: float, u_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,45 +180,69 @@ class ActuatorBank:
         """
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 0:
             raise FaultError(f"k must be a non-negative integer, got {k!r}")
-        if self._k_last is not None and k != self._k_last + 1:
-            raise FaultError(f"step k={k} does not follow the last step k={self._k_last}")
-        t = float(t)
-        if not math.isfinite(t) or abs(t - self._t_next) > 1e-6 * self.dt:
-            raise FaultError(f"step time t={t!r} s is off the step grid: expected {self._t_next!r}")
         u = np.asarray(u_cmd, dtype=float)
         if u.shape != (_N,):
             raise FaultError(f"u_cmd must have shape ({_N},) for {list(SURFACES)}, got {u.shape}")
-        bad = np.flatnonzero(~np.isfinite(u))
-        if bad.size:
-            i = int(bad[0])
-            raise FaultError(f"u_cmd[{i}] ({SURFACES[i]}) is not finite: {u[i]!r}")
+        self.advance(int(k), float(t), u.tolist())
+        return np.array(self._delta), np.array(self._rate)
 
-        self._activate(t)
-        healthy = servo_step(self._healthy, u, self.params, self.dt)
-        t_end = t + self.dt
-        origin = [t if since is None else since for since in self._since]
-        target = np.array([
-            spec.target(float(healthy[i]), t_end, origin[i]) for i, spec in enumerate(self._faults)
-        ])
-        delta = follow_target(self._delta, target, self.params, self.dt)
-        self._rate = (delta - self._delta) / self.dt
-        l_eq = np.array([spec.effectiveness for spec in self._faults])
-        codes = np.array([float(spec.code) for spec in self._faults])
-        self._truth = np.column_stack([codes, l_eq, delta - l_eq * healthy]).ravel()
+    def advance(self, k: int, t: float, u: list[float]) -> None:
+        """:meth:`step` on plain values: ``k`` an int, ``t`` a float, ``u`` three floats (what
+        the fault runtime has at hand).  Results in :attr:`deflection`, :attr:`rate` and
+        :meth:`truth`.
+
+        Raises
+        ------
+        FaultError
+            As :meth:`step`, for a skipped or repeated step, a time off the grid or a
+            non-finite command; the bank is unchanged then.
+        """
+        if self._k_last is not None and k != self._k_last + 1:
+            raise FaultError(f"step k={k} does not follow the last step k={self._k_last}")
+        if not math.isfinite(t) or abs(t - self._t_next) > 1e-6 * self.dt:
+            raise FaultError(f"step time t={t:g} s is off the step grid: expected {self._t_next:g}")
+        for i, v in enumerate(u):
+            if not math.isfinite(v):
+                raise FaultError(f"u_cmd[{i}] ({SURFACES[i]}) is not finite: {v!r}")
+        if self._pending:
+            self._activate(t)
+        dt = self.dt
+        healthy = self._servo(self._healthy, u)
+        t_end = t + dt
+        target = [
+            spec.target(h, t_end, t if since is None else since)
+            for spec, h, since in zip(self._faults, healthy, self._since, strict=True)
+        ]
+        prev = self._delta
+        delta = self._follow(prev, target)
+        self._rate = [(d - p) / dt for d, p in zip(delta, prev, strict=True)]
+        truth = []
+        for (code, l_eq), d, h in zip(self._codes, delta, healthy, strict=True):
+            truth += (code, l_eq, d - l_eq * h)
+        self._truth = truth
         self._healthy, self._delta = healthy, delta
-        self._t_next, self._k_last = t_end, int(k)
-        return delta.copy(), self._rate.copy()
+        self._t_next, self._k_last = t_end, k
 
     # -- read-outs --------------------------------------------------------------------------
     @property
     def deflection(self) -> np.ndarray:
         """Surface positions after the last step (rad)."""
-        return self._delta.copy()
+        return np.array(self._delta)
+
+    @property
+    def rate(self) -> np.ndarray:
+        """``(delta_k - delta_{k-1}) / dt`` of the last step (rad/s)."""
+        return np.array(self._rate)
+
+    def last_step(self) -> tuple[list[float], list[float], list[float]]:
+        """Deflections, rates and truth of the last step as plain floats (no copies: read,
+        do not modify)."""
+        return self._delta, self._rate, self._truth
 
     @property
     def healthy_deflection(self) -> np.ndarray:
         """Healthy servo outputs delta_h after the last step (rad)."""
-        return self._healthy.copy()
+        return np.array(self._healthy)
 
     @property
     def time(self) -> float:
@@ -226,7 +256,7 @@ class ActuatorBank:
         effectiveness l_i and additive fault ``f_ai = delta - l_i delta_h`` (Eq. 3).
         Before the first step: healthy (0, 1, 0).
         """
-        return self._truth.copy()
+        return np.array(self._truth)
 
     def active(self) -> dict[str, dict[str, Any]]:
         """Current fault of every surface: the FaultSpec fields plus ``since`` (effective time,

@@ -50,11 +50,7 @@ class FaultRuntime:
         """Apply actuator dynamics and faults over the step; return (deflection, truth) rows."""
         check_step(COMMAND, command_row, self.k)
         k, t = self.k, float(command_row[1])
-        u = np.asarray(command_row[2 : 2 + len(SURFACES)], dtype=float)
-        deflection, rate = self.bank.step(k, t, u)
-        head = np.array([k, t], dtype=float)
+        self.bank.advance(k, t, command_row[2 : 2 + len(SURFACES)].tolist())
+        deflection, rate, truth = self.bank.last_step()
         self.k += 1
-        return (
-            np.concatenate([head, deflection, rate]),
-            np.concatenate([head, self.bank.truth()]),
-        )
+        return np.array([k, t, *deflection, *rate]), np.array([k, t, *truth])

@@ -54,6 +54,7 @@ import numpy as np
 
 from gra_contract.config import setting, validate
 from gra_design.linear import DesignError
+from gra_design.scalar import clip, positive_part, sign
 
 
 class EstimationError(DesignError):
@@ -113,23 +114,53 @@ class FaultSplitter:
         self.threshold = params.deadzone * np.asarray(d_noise_std, dtype=float)
         self._alpha = np.asarray(params.alpha)
         self._beta = np.asarray(params.beta)
+        # Per surface, the constants of the laws as plain floats (the step works on three
+        # values; gra_design.scalar keeps numpy's rounding and signed zeros).
+        self._consts = list(zip(self.threshold.tolist(), (self.dt * self._alpha).tolist(),
+                                (self.dt * self._beta).tolist(), strict=True))
+        self._law = (params.u_ref**2, params.sigma_f, params.sigma_l, params.f_max)
         self.reset()
 
     def reset(self) -> None:
         """Back to healthy: ``l_hat = 1``, ``f_hat = 0``."""
-        self.l_hat = np.ones(3)
-        self.f_hat = np.zeros(3)
-        self.residual = np.zeros(3)
+        self._l = [1.0] * 3
+        self._f = [0.0] * 3
+        self._eps = [0.0] * 3
+
+    @property
+    def l_hat(self) -> np.ndarray:
+        return np.array(self._l)
+
+    @property
+    def f_hat(self) -> np.ndarray:
+        return np.array(self._f)
+
+    @property
+    def residual(self) -> np.ndarray:
+        """The regression residual ``eps`` of the last update."""
+        return np.array(self._eps)
+
+    def estimates(self) -> tuple[list[float], list[float]]:
+        """``(l_hat, f_hat)`` as plain floats (read, do not modify)."""
+        return self._l, self._f
 
     def update(self, d_hat: np.ndarray, u_healthy: np.ndarray) -> None:
         """One step of the split laws with the current ``d_hat`` and healthy deflections."""
-        p = self.params
-        eps = d_hat - ((self.l_hat - 1.0) * u_healthy + self.f_hat)
-        self.residual = eps
-        dz = np.sign(eps) * np.maximum(np.abs(eps) - self.threshold, 0.0)
-        dt = self.dt
-        f = self.f_hat + dt * self._beta * (dz - p.sigma_f * self.f_hat)
-        grad_l = dz * u_healthy / (p.u_ref**2 + u_healthy**2)
-        l_ = self.l_hat + dt * self._alpha * (grad_l - p.sigma_l * (self.l_hat - 1.0))
-        self.f_hat = np.clip(f, -p.f_max, p.f_max)
-        self.l_hat = np.clip(l_, 0.0, 1.0)
+        self.update_floats(np.asarray(d_hat, dtype=float).tolist(),
+                           np.asarray(u_healthy, dtype=float).tolist())
+
+    def update_floats(self, d_hat: list[float], u_healthy: list[float]) -> None:
+        """:meth:`update` on plain floats, three per argument (module docstring's laws)."""
+        u_ref2, s_f, s_l, f_max = self._law
+        eps_all, f_all, l_all = [], [], []
+        for d, u, f, l_, (thr, dt_alpha, dt_beta) in zip(d_hat, u_healthy, self._f, self._l,
+                                                        self._consts, strict=True):
+            eps = d - ((l_ - 1.0) * u + f)
+            dz = sign(eps) * positive_part(abs(eps) - thr)
+            f_new = f + dt_beta * (dz - s_f * f)
+            grad_l = dz * u / (u_ref2 + u * u)
+            l_new = l_ + dt_alpha * (grad_l - s_l * (l_ - 1.0))
+            eps_all.append(eps)
+            f_all.append(clip(f_new, -f_max, f_max))
+            l_all.append(clip(l_new, 0.0, 1.0))
+        self._eps, self._f, self._l = eps_all, f_all, l_all

@@ -13,6 +13,8 @@ from gra_design.design_model import DesignModel, design_model_for, sensor_std
 from gra_design.statespace import StateSpaceModel
 
 _XC = [REFERENCE.columns().index(f) for f in ("x_c_theta", "x_c_alpha")]
+# Adjacent in the contract, so a slice (a view, no gather) reads them; else the index list.
+_XC_SLICE: slice | list[int] = slice(_XC[0], _XC[1] + 1) if _XC[1] == _XC[0] + 1 else _XC
 
 
 class ObserverRuntime:
@@ -35,25 +37,31 @@ class ObserverRuntime:
         self.core = AdaptiveUIO.design(self.dm, scenario.dt, params)
         self.state_names: tuple[str, ...] = tuple(self.dm.state_names)
         self.k = 0
-        self._last_l = np.ones(len(SURFACES))
-        self._last_fa = np.zeros(len(SURFACES))
+        self._x_c0 = np.zeros(len(_XC))
+        self._last_l = [1.0] * len(SURFACES)
+        self._last_fa = [0.0] * len(SURFACES)
 
     def on_inputs(self, sensors_row: np.ndarray, command_prev: np.ndarray | None,
                   reference_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """State-estimate and fault-estimate rows for the current step."""
         check_step(SENSORS, sensors_row, self.k)
         if self.k == 0:
-            u_prev, x_c = None, np.zeros(len(_XC))
+            u_prev, x_c = None, self._x_c0
         else:
             check_step(COMMAND, command_prev, self.k - 1)
             check_step(REFERENCE, reference_prev, self.k - 1)
-            u_prev = np.asarray(command_prev[2 : 2 + len(SURFACES)], dtype=float)
-            x_c = np.asarray(reference_prev[_XC], dtype=float)
-        x_hat, l_hat, fa_hat = self.core.step(sensors_row[2:], x_c, u_prev)
+            u_prev = command_prev[2 : 2 + len(SURFACES)]
+            x_c = reference_prev[_XC_SLICE]
+        core = self.core
+        core.advance(sensors_row[2:], x_c, u_prev)
+        l_hat, fa_hat = core.estimates()
         self._last_l, self._last_fa = l_hat, fa_hat
-        head = np.array([self.k, float(sensors_row[1])], dtype=float)
+        k, t = self.k, float(sensors_row[1])
+        state = np.empty(2 + core.x_hat.size)
+        state[0], state[1] = k, t
+        state[2:] = core.x_hat
         self.k += 1
-        return np.concatenate([head, x_hat]), np.concatenate([head, l_hat, fa_hat])
+        return state, np.array([k, t, *l_hat, *fa_hat])
 
     def status(self) -> dict[str, str]:
         """Estimator status for /diagnostics: the current fault estimates."""

@@ -46,15 +46,18 @@ from scipy.linalg import solve_discrete_are
 
 from gra_contract.config import load, setting, validate
 from gra_contract.topics import SENSOR_FIELDS
-from gra_design.actuator import servo_step
+from gra_design.actuator import servo_stepper
+from gra_design.cache import cached_design
 from gra_design.design_model import DesignModel, SampledDesign, checked_design_args
 from gra_design.linear import (
     DesignError,
+    all_finite,
     continuous_equivalent,
     decay_margin,
     dlyap,
     spectral_radius,
 )
+from gra_design.scalar import clip
 from gra_observer.estimation import FaultEstimatorParams, FaultSplitter
 
 #: Relative tolerance of the matching-condition checks (Eqs. 8-10).
@@ -197,6 +200,9 @@ def design_observer(design_model: DesignModel, dt: float,
                     params: ObserverParams | None = None) -> ObserverDesign:
     """Design the observer matrices (Eqs. 7-10) and the fault gain (Eqs. 20-21).
 
+    Each design is computed once per design model, parameters and ``dt`` and then read from
+    the disk cache (:mod:`gra_design.cache`), bit for bit the same.
+
     Raises
     ------
     ObserverError
@@ -205,6 +211,15 @@ def design_observer(design_model: DesignModel, dt: float,
         fails, or the faults are invisible (``J_o B_f`` rank deficient).
     """
     dm, dt, prm = checked_design_args(design_model, dt, params, ObserverParams, ObserverError)
+    designed, _, _ = cached_design(
+        "observer", ObserverDesign, dm, dt, prm, lambda: _design_observer(dm, dt, prm),
+        modules=(__name__, "gra_observer.estimation"),
+        convert={"matrices": lambda m: ObserverMatrices(*m)})
+    return designed
+
+
+def _design_observer(dm: DesignModel, dt: float, prm: ObserverParams) -> ObserverDesign:
+    """:func:`design_observer` on checked arguments, without the cache."""
     sd = dm.sampled(dt)
     split = _gust_split(dm, sd, prm)
     C_t = split.T @ dm.C_s
@@ -398,6 +413,7 @@ class AdaptiveUIO:
                                 f"{type(designed).__name__}")
         self.designed = designed
         self.splitter = FaultSplitter(designed.params.estimation, designed.d_std, designed.dt)
+        self._stack()
         self.reset()
 
     @classmethod
@@ -407,16 +423,41 @@ class AdaptiveUIO:
         return cls(design_observer(design_model, dt, params))
 
     # -- run ------------------------------------------------------------------------------------
+    def _stack(self) -> None:
+        """The per-step matrices, stacked so that each step is a few products (Eq. 7 as
+        ``x_o[k+1] = [F_o | J_o B_f | K_o] [x_o; u_h + d_hat; y_o[k]]``; the gust estimate,
+        the output error ``e_y`` and the Eq. 21 increment ``Gamma_d e_y`` as one product with
+        the residual), and the sizes the step reads."""
+        d = self.designed
+        dm, m = d.dm, d.matrices
+        self._servo = None if dm.servo is None else servo_stepper(dm.servo, d.dt)
+        self._FJK = np.hstack([m.F, m.JB, m.K])
+        self._Q = np.vstack([d.Dp, d.T, d.Gamma_d @ d.T])
+        n_e = d.T.shape[0]
+        #: (n_p, n_y, n_a, n_u, n_x, n_c, n_e): properties of the design model, read once.
+        self._sizes = (dm.n_p, dm.n_y, dm.n_a, dm.n_u, dm.n_x, dm.n_c, n_e)
+
     def reset(self) -> None:
         """Back to the trim: zero state estimate, healthy fault estimates, servo at rest."""
-        dm = self.designed.dm
-        self.x_o = np.zeros(dm.n_p)
-        self.x_hat = np.zeros(dm.n_p)
-        self.u_h = np.zeros(dm.n_u)
-        self.d_hat = np.zeros(dm.n_u)
+        d = self.designed
+        n_p, n_y, n_a, n_u, _, n_c, n_e = self._sizes
+        n_o = n_y + n_a + n_c
+        # [x_o; u_h + d_hat; y_o of the last step]: the vector Eq. 7 multiplies.
+        self._v = np.zeros(n_p + n_u + n_o)
+        self._v_x, self._v_ud = self._v[:n_p], self._v[n_p : n_p + n_u]
+        self._v_y = self._v[n_p + n_u :]
+        self._x_new = np.empty(n_p)
+        self.x_hat = np.zeros(n_p)
+        self._tmp_p = np.empty(n_p)
+        self._y_o = np.zeros(n_o)  # y_o = [y_s; u_h; x_c] of this step
+        self._have_prev = False
+        self._u_h = [0.0] * n_u
+        self._d_hat = [0.0] * n_u
+        self._resid = np.empty(n_y)
+        self._q = np.zeros(1 + n_e + n_u)  # [w_hat; e_y; Gamma_d e_y]
+        self.e_y = self._q[1 : 1 + n_e]
         self.w_hat = 0.0
-        self.e_y = np.zeros(self.designed.T.shape[0])
-        self._y_o_prev: np.ndarray | None = None
+        self._lim = 2.0 * d.params.estimation.f_max  # applied minus healthy spans two stops
         self.splitter.reset()
         self.k = 0
 
@@ -425,19 +466,15 @@ class AdaptiveUIO:
         """Design diagnostics (a shallow copy)."""
         return dict(self.designed.report)
 
-    @property
-    def l_hat(self) -> np.ndarray:
-        return self.splitter.l_hat.copy()
+    x_o = property(lambda self: self._v_x.copy(), doc="The observer state of Eq. 7 (a copy).")
+    u_h = property(lambda self: np.array(self._u_h), doc="The replicated healthy servo output.")
+    d_hat = property(lambda self: np.array(self._d_hat), doc="``d_hat`` of Eq. 21 (rad).")
+    l_hat = property(lambda self: self.splitter.l_hat, doc="Effectiveness estimates (Eq. 20).")
+    fa_hat = property(lambda self: self.splitter.f_hat, doc="Additive fault estimates (rad).")
 
-    @property
-    def fa_hat(self) -> np.ndarray:
-        return self.splitter.f_hat.copy()
-
-    def _servo(self, u: np.ndarray) -> np.ndarray:
-        servo = self.designed.dm.servo
-        if servo is None:
-            return u.copy()
-        return servo_step(self.u_h, u, servo, self.designed.dt)
+    def estimates(self) -> tuple[list[float], list[float]]:
+        """``(l_hat, fa_hat)`` of the last step as plain floats (read, do not modify)."""
+        return self.splitter.estimates()
 
     def _checked_inputs(self, y_meas: np.ndarray, x_c: np.ndarray, u_prev: np.ndarray | None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -485,26 +522,68 @@ class AdaptiveUIO:
         ObserverError
             On wrong shapes or non-finite inputs.
         """
-        d = self.designed
-        dm, m = d.dm, d.matrices
         y, x_c, u = self._checked_inputs(y_meas, x_c, u_prev)
-        n = dm.n_x
-        if self._y_o_prev is not None:
-            self.u_h = self._servo(u)
-            self.x_o = m.F @ self.x_o + m.JB @ (self.u_h + self.d_hat) + m.K @ self._y_o_prev
-        parts = [y, self.u_h, x_c] if dm.n_a else [y, x_c]
-        y_o = np.concatenate(parts)
-        self.x_hat = self.x_o + m.H @ y_o
-        self._y_o_prev = y_o
-        resid = y - dm.C_s @ self.x_hat[:n]
-        self.w_hat = float((d.Dp @ resid)[0])
-        self.e_y = d.T @ resid
-        if d.params.adapt and self.k > 0:
-            lim = 2.0 * d.params.estimation.f_max  # applied minus healthy spans two stops
-            self.d_hat = np.clip(self.d_hat + d.Gamma_d @ self.e_y, -lim, lim)
-            self.splitter.update(self.d_hat, self.u_h)
-        self.k += 1
+        self._y_o[: y.size] = y
+        self._update(x_c.tolist(), None if u is None else u.tolist())
         return self.x_hat.copy(), self.l_hat, self.fa_hat
+
+    def advance(self, y_meas: np.ndarray, x_c: np.ndarray, u_prev: np.ndarray | None) -> None:
+        """:meth:`step` for float vectors of the right sizes (the runtime's rows), with the
+        results left in :attr:`x_hat` and :meth:`estimates`.
+
+        The per-step checks cost more than the arithmetic they guard, so they are reduced to a
+        size test and one sum per vector: any NaN or inf makes it non-finite, and the inputs
+        are then sent through :meth:`step`, which names the bad value.
+
+        Raises
+        ------
+        ObserverError
+            As :meth:`step`.
+        """
+        _, n_y, _, n_u, _, n_c, _ = self._sizes
+        if (y_meas.shape != (len(SENSOR_FIELDS),) or x_c.shape != (n_c,)
+                or not all_finite(y_meas) or not all_finite(x_c)
+                or (u_prev is None) != (self.k == 0)
+                or (u_prev is not None and (u_prev.shape != (n_u,) or not all_finite(u_prev)))):
+            self.step(y_meas, x_c, u_prev)
+            return
+        np.matmul(self.designed.dm.S_meas, y_meas, out=self._y_o[:n_y])
+        self._update(x_c.tolist(), None if u_prev is None else u_prev.tolist())
+
+    def _update(self, x_c: list[float], u: list[float] | None) -> None:
+        """Eq. 7 and the estimators of one step; ``y_s`` is already in ``_y_o[:n_y]``.
+
+        Each product goes into a preallocated buffer (the stacked matrices of :meth:`_stack`),
+        so the numbers do not depend on which entry point was used.
+        """
+        d = self.designed
+        n_p, n_y, n_a, _, n_x, _, n_e = self._sizes
+        if self._have_prev:
+            servo = self._servo
+            self._u_h = u_h = list(u) if servo is None else servo(self._u_h, u)
+            self._v_ud[:] = [a + b for a, b in zip(u_h, self._d_hat, strict=True)]
+            np.matmul(self._FJK, self._v, out=self._x_new)
+            self._v_x[:] = self._x_new
+        y_o = self._y_o
+        if n_a:
+            y_o[n_y : n_y + n_a] = self._u_h
+        y_o[n_y + n_a :] = x_c
+        np.matmul(d.matrices.H, y_o, out=self._tmp_p)
+        np.add(self._v_x, self._tmp_p, out=self.x_hat)
+        resid = self._resid
+        np.matmul(d.dm.C_s, self.x_hat[:n_x], out=resid)
+        np.subtract(y_o[:n_y], resid, out=resid)
+        q = self._q
+        np.matmul(self._Q, resid, out=q)
+        self.w_hat = float(q[0])
+        if d.params.adapt and self.k > 0:
+            lim = self._lim
+            self._d_hat = [clip(a + b, -lim, lim)
+                           for a, b in zip(self._d_hat, q[1 + n_e :].tolist(), strict=True)]
+            self.splitter.update_floats(self._d_hat, self._u_h)
+        self._have_prev = True
+        self._v_y[:] = y_o
+        self.k += 1
 
 
 def _rel(res: np.ndarray, ref: np.ndarray) -> float:

@@ -121,12 +121,35 @@ def one_minus_cosine(
     L = _positive("L", L, "length")
     t_start = _finite("t_start", t_start, "time")
     tt, scalar = _times(t)
+    if scalar:
+        return _pulse(w0, V, L, t_start)(0, float(tt))
     tau = tt - t_start
     inside = (tau >= 0.0) & (tau <= L / V)
     phase = 2.0 * np.pi * V * tau / L
     w = np.where(inside, 0.5 * w0 * (1.0 - np.cos(phase)), 0.0)
     wd = np.where(inside, np.pi * V * w0 / L * np.sin(phase), 0.0)
-    return _out(w, wd, scalar)
+    return _out(w, wd, False)
+
+
+def _pulse(w0: float, V: float, L: float, t_start: float) -> Callable[[int, float],
+                                                                      tuple[float, float]]:
+    """Eq. (2) as a per-step function ``(k, t) -> (w_g, w_g_dot)`` of validated SI values.
+
+    The plant asks for the gust once per step, so the arguments are checked once, by the
+    caller, and each call does only the arithmetic of :func:`one_minus_cosine` (in the same
+    order, so the values are the same to the last bit).
+    """
+    span = L / V
+
+    def at(k: int, t: float) -> tuple[float, float]:
+        tau = t - t_start
+        if not 0.0 <= tau <= span:
+            return 0.0, 0.0
+        phase = 2.0 * np.pi * V * tau / L
+        return (float(0.5 * w0 * (1.0 - np.cos(phase))),
+                float(np.pi * V * w0 / L * np.sin(phase)))
+
+    return at
 
 
 def cs25_reference_gust_velocity(altitude_m: float) -> float:
@@ -529,8 +552,7 @@ def make_gust(spec: Mapping[str, Any], V: float, dt: float) -> GustSource:
         return GustSource(kind, {}, lambda k, t: (0.0, 0.0))
     if kind == "one_minus_cosine":
         one_minus_cosine(0.0, p["w0"], V, p["L"], p["t_start"])  # validates now, not mid-run
-        w0, L, ts = p["w0"], p["L"], p["t_start"]
-        return GustSource(kind, p, lambda k, t: one_minus_cosine(t, w0, V, L, ts))
+        return GustSource(kind, p, _pulse(p["w0"], V, p["L"], p["t_start"]))
     if kind == "cs25":
         return _make_cs25(p, V)
     p["seed"] = _seed(p["seed"])
@@ -554,5 +576,5 @@ def _make_cs25(p: dict[str, Any], V: float) -> GustSource:
            else _positive("gust.rho", p["rho"], None))
     u_tas = eas_to_tas(cs25_design_gust_velocity(p["H"], p["altitude"], fg), rho)
     params = {**p, "F_g": fg, "rho": rho, "U_ds_tas": u_tas}
-    H, ts = p["H"], p["t_start"]
-    return GustSource("cs25", params, lambda k, t: cs25_gust(t, H, u_tas, V, ts))
+    cs25_gust(0.0, p["H"], u_tas, V, p["t_start"])  # validates now, not mid-run
+    return GustSource("cs25", params, _pulse(u_tas, V, 2.0 * p["H"], p["t_start"]))

@@ -23,6 +23,9 @@ from gra_contract.topics import (
 )
 from gra_design.statespace import StateSpaceModel
 
+#: The plant's output topics, in the order of :meth:`PlantRuntime.output_rows`.
+OUTPUT_TOPICS: tuple[Topic, ...] = (SENSORS, LOADS, STATE, GUST)
+
 
 def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
     """The nominal (design) model and the simulated plant of a scenario.
@@ -56,6 +59,10 @@ def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
 class PlantRuntime:
     """Discretised aircraft with gust and noise, stepped by deflection rows.
 
+    The step does no allocation beyond the rows it hands out: the products of Eq. 1 go into
+    preallocated buffers, in the order of :meth:`DiscreteModel.step` and
+    :meth:`DiscreteModel.output`, so the numbers are theirs to the last bit.
+
     Parameters
     ----------
     scenario : Scenario
@@ -73,11 +80,20 @@ class PlantRuntime:
         self.disc = self.model.discretise(scenario.dt)
         self.gust = make_gust(scenario.gust, V=self.model.airspeed, dt=scenario.dt)
         self.noise = SensorNoise(np.asarray(scenario.noise_std), seed=scenario.seed)
-        self._sensor_rows = self.model.output_rows(SENSOR_FIELDS)
-        self._load_rows = self.model.output_rows(LOAD_FIELDS)
-        self.x = np.zeros(self.model.n_states)
+        self._sensor_rows = _as_slice(self.model.output_rows(SENSOR_FIELDS))
+        self._load_rows = _as_slice(self.model.output_rows(LOAD_FIELDS))
+        n = self.model.n_states
+        self.x = np.zeros(n)
         self.k = 0
         self._wg = 0.0
+        self._dt = scenario.dt
+        self._bgd = self.disc.Bgd[:, 0]
+        self._dg = self.disc.Dg[:, 0]
+        self._x_next = np.empty(n)
+        self._tmp_x = np.empty(n)
+        self._y = np.empty(self.model.n_outputs)
+        self._tmp_y = np.empty(self.model.n_outputs)
+        self._u = np.empty(self.model.n_inputs)
 
     def time(self, k: int) -> float:
         """Simulated time of step ``k``; one formula everywhere so all processes agree."""
@@ -85,25 +101,54 @@ class PlantRuntime:
 
     def outputs(self) -> dict[Topic, np.ndarray]:
         """Rows published at the current step: sensors (with noise), loads, true state, gust."""
-        k, t = self.k, self.time(self.k)
+        return dict(zip(OUTPUT_TOPICS, self.output_rows(), strict=True))
+
+    def output_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`outputs` as a tuple in :data:`OUTPUT_TOPICS` order (no dictionary to hash)."""
+        k = self.k
+        t = k * self._dt
         wg, wg_dot = self.gust.at(k, t)
-        self._wg = float(wg)
-        y = self.disc.output(self.x, self._wg)
-        head = np.array([k, t], dtype=float)
-        sensors = y[self._sensor_rows] + self.noise.sample(k)
-        return {
-            SENSORS: np.concatenate([head, sensors]),
-            LOADS: np.concatenate([head, y[self._load_rows]]),
-            STATE: np.concatenate([head, self.x]),
-            GUST: np.concatenate([head, [self._wg, float(wg_dot)]]),
-        }
+        self._wg = wg = float(wg)
+        y = self._y
+        np.dot(self.disc.C, self.x, out=y)
+        np.multiply(self._dg, wg, out=self._tmp_y)
+        y += self._tmp_y
+        sens_rows = y[self._sensor_rows]
+        sensors = np.empty(2 + sens_rows.size)
+        sensors[0], sensors[1] = k, t
+        noise = self.noise.sample(k, out=sensors[2:])
+        np.add(sens_rows, noise, out=noise)
+        loads = np.empty(2 + len(LOAD_FIELDS))
+        loads[0], loads[1] = k, t
+        loads[2:] = y[self._load_rows]
+        state = np.empty(2 + self.x.size)
+        state[0], state[1] = k, t
+        state[2:] = self.x
+        return sensors, loads, state, np.array([k, t, wg, float(wg_dot)])
 
     def advance(self, deflection_row: np.ndarray) -> None:
         """Hold the applied deflections over [t_k, t_k + dt] and step to k + 1 (Eq. 1, ZOH)."""
         check_step(DEFLECTION, deflection_row, self.k)
-        self.advance_held(np.asarray(deflection_row[2:5], dtype=float))
+        self._u[:] = deflection_row[2 : 2 + self._u.size]
+        self.advance_held(self._u)
 
     def advance_held(self, u: np.ndarray) -> None:
-        """Step to k + 1 with deflections ``u`` (realtime mode holds the last ones when late)."""
-        self.x = self.disc.step(self.x, u, self._wg)
+        """Step to k + 1 with deflections ``u`` (realtime mode holds the last ones when late).
+
+        ``x[k+1] = Ad x + Bd u + Bgd w_g`` summed in that order (:meth:`DiscreteModel.step`).
+        """
+        x_new, tmp = self._x_next, self._tmp_x
+        np.dot(self.disc.Ad, self.x, out=x_new)
+        np.dot(self.disc.Bd, np.asarray(u, dtype=float), out=tmp)
+        x_new += tmp
+        np.multiply(self._bgd, self._wg, out=tmp)
+        x_new += tmp
+        self._x_next, self.x = self.x, x_new
         self.k += 1
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """A run of consecutive indices as a slice (a view, no gather), else the index array."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
