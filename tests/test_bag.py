@@ -495,3 +495,104 @@ def test_scenario_metadata_comes_back_exactly(tmp_path):
         scenario_from_metadata({"json": "{nope"})
     with pytest.raises(BagError, match="holds a list"):
         scenario_from_metadata({"json": "[1]"})
+
+
+def _killed_writer_bag(path) -> None:
+    """A bag whose writer was killed with SIGKILL mid-run (no summary, no footer)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _WRITER_SCRIPT, str(path)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(0.2)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        proc.stdout.close()
+
+
+def test_repair_rewrites_a_killed_writers_bag_from_its_complete_chunks(tmp_path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Reader
+
+    from gra_bag.repair import REPAIR_RECORD, repair_bag
+
+    path = tmp_path / "killed.mcap"
+    _killed_writer_bag(path)
+    with pytest.raises(Exception, match="magic"), AnyReader([path]):
+        pass  # what the user met before: rosbags refuses the file
+    recovered = read_bag(path)["/gra/plant/loads"]
+    result = repair_bag(path)
+    assert result.out == tmp_path / "killed.repaired.mcap"
+    assert result.messages == recovered.count > 5000 and result.topics == 1
+    assert "kept" in result.summary() and f"{result.messages:,}" in result.summary()
+    with AnyReader([result.out]) as reader:
+        assert reader.message_count == result.messages
+    with Reader(result.out) as reader:  # rosbag2's own reader: QoS and type kept
+        (conn,) = reader.connections
+        assert conn.ext.offered_qos_profiles[0].history.name == "KEEP_ALL"
+    fixed = read_bag(result.out)
+    assert not fixed.truncated
+    np.testing.assert_array_equal(fixed["/gra/plant/loads"].data, recovered.data)
+    assert fixed.metadata["gra_sil/run"] == {"seed": "11"}
+    assert fixed.metadata[REPAIR_RECORD]["messages_kept"] == str(result.messages)
+    # A complete bag is left alone; an existing output is never overwritten.
+    again = repair_bag(result.out)
+    assert again.out is None and "nothing to repair" in again.summary()
+    with pytest.raises(BagError, match="already exists"):
+        repair_bag(path)
+    with pytest.raises(BagError, match="is the damaged bag itself"):
+        repair_bag(path, out=path)
+
+
+def test_bag_repair_command_line(tmp_path):
+    path = tmp_path / "killed.mcap"
+    _killed_writer_bag(path)
+    fixed = tmp_path / "fixed.mcap"
+    cmd = [sys.executable, "-m", "gra_sil.cli", "bag", "repair", str(path), "--out", str(fixed)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f"repaired {path} -> {fixed}: kept ") and fixed.is_file()
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and again.stderr.count("\n") == 1, again.stderr
+    assert "already exists" in again.stderr and "Traceback" not in again.stderr
+
+
+@pytest.fixture
+def tiny_disk(mount_tmpfs):
+    """A 400 kB file system of the test's own."""
+    return mount_tmpfs("400k")
+
+
+def test_a_full_disk_stops_the_writer_and_leaves_a_complete_bag(tiny_disk, rng):
+    from rosbags.highlevel import AnyReader
+
+    from gra_bag.writer import BagFullError
+
+    path = tiny_disk / "full.mcap"
+    packer = Packer(HEADER + tuple(f"x{i}" for i in range(20)))
+    bag = BagWriter(path)
+    written = 0
+    with pytest.raises(BagFullError, match="no space left on the file system") as full:
+        for k in range(10**6):
+            row = rng.normal(size=22)
+            row[:2] = k, k * DT_NS * 1e-9
+            bag.write("/gra/plant/loads", FLOAT64_MULTIARRAY, serialize_message(packer.pack(row)),
+                      k * DT_NS)
+            written += 1
+    written += 1  # the message that filled it is in the bag
+    assert f"after {written} messages" in str(full.value) and bag.full
+    with pytest.raises(BagFullError):  # and nothing more goes in
+        bag.write("/gra/plant/loads", FLOAT64_MULTIARRAY, serialize_message(packer.pack(row)), 0)
+    bag.add_metadata("gra_sil.end", {"reason": "disk-full"})  # the reserve has room for it
+    bag.close()
+    with AnyReader([path]) as reader:
+        assert reader.message_count == written
+    back = read_bag(path)
+    assert not back.truncated and back.counts["/gra/plant/loads"] == written
+    assert back.metadata["gra_sil.end"] == {"reason": "disk-full"}
+    # The reserve beyond the end is given back when the bag is closed.
+    assert os.stat(path).st_blocks * 512 < os.stat(path).st_size + 64 * 1024
+    with pytest.raises(BagFullError, match="no space on its file system for even an empty bag"):
+        BagWriter(tiny_disk / "another.mcap")
+    assert not (tiny_disk / "another.mcap").exists()

@@ -29,6 +29,7 @@ from gra_bag.reader import (
     read_bag,
 )
 from gra_bag.runinfo import (
+    END_RECORD,
     RUN_RECORD,
     SCENARIO_RECORD,
     scenario_from_metadata,
@@ -43,6 +44,7 @@ __all__ = [
     "MCAP_MAGIC",
     "ROSBAG2_DEFAULT",
     "ROSBAG2_METADATA_VERSION",
+    "END_RECORD",
     "RUN_RECORD",
     "SCENARIO_RECORD",
     "Attachment",

@@ -23,6 +23,8 @@ from gra_bag.errors import BagError
 SCENARIO_RECORD = "gra_sil.scenario"
 SCENARIO_JSON_KEY = "json"
 RUN_RECORD = "gra_sil.run"
+#: Why the run ended (reason, node, detail, simulated time reached), written when the bag closes.
+END_RECORD = "gra_sil.end"
 
 
 def scenario_metadata(scenario: Mapping[str, Any]) -> dict[str, str]:

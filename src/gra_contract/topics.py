@@ -98,6 +98,19 @@ CONSUMERS: dict[Topic, tuple[str, ...]] = {
 CLOCK_TOPIC = "/clock"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 READY_TOPIC = f"{NAMESPACE}/ready"
+#: Latched topic on which the bringup tells the recorder why the run ended (``std_msgs/String``
+#: holding a JSON object of strings: ``reason``, ``node``, ``detail``); on it the recorder
+#: writes the ``gra_sil.end`` record and closes the bag.
+END_TOPIC = f"{NAMESPACE}/run_end"
+#: The reasons a run ends, as recorded: ``finished`` (every node completed), ``interrupted``
+#: (SIGINT, Ctrl-C) and ``terminated`` (SIGTERM) to the bringup, ``node-killed`` (a node ended
+#: by a signal), ``node-failed`` (a node exited with an error), ``node-hung`` (a node silent for
+#: the bringup's hang limit), ``disk-full``, ``bringup-died`` (the recorder lost its bringup)
+#: and ``error`` (anything else the bringup refuses to go on with: a timeout, a refused fault).
+END_REASONS: tuple[str, ...] = (
+    "finished", "interrupted", "terminated", "node-killed", "node-failed", "node-hung",
+    "disk-full", "bringup-died", "error",
+)
 FAULT_EVENTS_TOPIC = f"{NAMESPACE}/faults/events"
 INJECT_SERVICE = f"{NAMESPACE}/faults/inject"
 STATUS_SERVICE = f"{NAMESPACE}/faults/status"

@@ -76,6 +76,8 @@ class PlantNode(GraNode):
             delay = self._wall0 + t / self.speed - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
+        if not self.context.ok():  # stopped (SIGTERM/SIGINT) meanwhile: nothing to publish to
+            return
         self.clock_pub.publish(ClockMsg(clock=sim_stamp(t)))
         rows = rt.outputs()
         self.publish(SENSORS, rows[SENSORS], SENSORS.columns())
@@ -94,6 +96,8 @@ class PlantNode(GraNode):
             self._publish_outputs()
 
     def _on_timer(self) -> None:
+        if not self.context.ok():  # the timer fired as a signal shut the node down
+            return
         rt = self.runtime
         u = self._latest.pop(rt.k, None)
         if u is None:

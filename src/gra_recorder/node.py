@@ -3,10 +3,21 @@
 Messages are taken serialised (``raw=True``) and written as they arrived, so recording costs no
 decode and no re-encode.  Log time is the simulated time: the ``t`` of each data row, the
 ``/clock`` value for the clock, the latest simulated time for the rest.  Reliable keep-all QoS
-and the publishers' wait-for-acknowledgement at the end mean no message is lost in lockstep; on
-SIGINT the node drains what is queued before closing the file.  The bag also carries the
-scenario, the run's options, seeds, software version and the plant matrices, so an analysis
-needs the bag alone.
+and the publishers' wait-for-acknowledgement at the end mean no message is lost in lockstep.
+The bag also carries the scenario, the run's options, seeds, software version and the plant
+matrices, so an analysis needs the bag alone.
+
+Every ending closes the file with its summary and footer, and records why the run ended in
+the :data:`END_RECORD` metadata record (``reason``, ``node``, ``detail``, the simulated time
+reached and the message count):
+
+* the bringup's end notice on :data:`~gra_ros.node.END_TOPIC` (its reason is recorded);
+* SIGINT or SIGTERM without a notice (``terminated``/``interrupted``), or the bringup's death,
+  which sends SIGTERM through the parent-death signal (``bringup-died``);
+* a full file system: the writer keeps space in reserve, so the bag is closed with everything
+  received so far (``disk-full``, exit status :data:`~gra_ros.node.EXIT_DISK_FULL`).
+
+In each case the node first drains what is queued, for at most :data:`DRAIN_MAX_S`.
 """
 
 from __future__ import annotations
@@ -16,6 +27,7 @@ import signal
 import struct
 import sys
 import time
+from collections.abc import Mapping
 
 import numpy as np
 import rclpy
@@ -26,21 +38,47 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
-from gra_bag import FLOAT64_MULTIARRAY, RUN_RECORD, SCENARIO_RECORD, BagWriter, scenario_metadata
+from gra_bag import (
+    END_RECORD,
+    FLOAT64_MULTIARRAY,
+    RUN_RECORD,
+    SCENARIO_RECORD,
+    BagWriter,
+    scenario_metadata,
+)
+from gra_bag.writer import BagFullError
 from gra_contract.cdr import row_time
 from gra_contract.scenario import load_scenario
 from gra_contract.topics import (
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
+    END_TOPIC,
     FAULT_EVENTS_TOPIC,
     PUBLISHER,
 )
 from gra_contract.version import software_version
 from gra_design.bundle import load_models
-from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
-from gra_ros.node import ReadyAnnouncer
+from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS
+from gra_ros.node import (
+    EXIT_DISK_FULL,
+    EXIT_SETUP,
+    ReadyAnnouncer,
+    read_end_notice,
+    release,
+)
+from gra_ros.shm import OrphanCleanup
+
+#: The drain after a stop ends after this long without a message.  In lockstep every node has
+#: had all its samples acknowledged by the recorder's readers before it exits, so what is left
+#: is already in this process; the pause only has to outlast the executor's hand-over.
+DRAIN_QUIET_S = 0.1
+#: Stopped by a signal alone, the recorder waits this long for the bringup's end notice
+#: (latched: it arrives as soon as the subscription matches), to record the real reason.
+NOTICE_WAIT_S = 0.3
+#: The drain never takes longer than this, even while messages keep coming.
+DRAIN_MAX_S = 0.5
 
 
 class RecorderNode(Node):
@@ -58,13 +96,25 @@ class RecorderNode(Node):
             rate=self.get_parameter("rate").value or None,
             duration=self.get_parameter("duration").value or None,
         )
-        self.writer = BagWriter(path)
-        self._write_run_info(scenario)
         self.count = 0
         self.rows = 0
         self.sim_ns = 0
+        #: The bringup's end notice, once it came.
+        self.end: dict[str, str] | None = None
+        #: Set when the file system filled up: nothing more is written.
+        self.full: BagFullError | None = None
+        models = self._run_models(scenario)  # checked before the file exists
+        self.writer = BagWriter(path)
+        try:
+            self._write_run_info(scenario, models)
+        except BagFullError as exc:
+            self.full = exc
+        except BaseException:
+            self.writer.close()
+            raise
         self._last_msg = time.monotonic()
         self.announcer = ReadyAnnouncer(self, "recorder")
+        self.create_subscription(String, END_TOPIC, self._on_end, LATCHED_QOS)
         self.data_subs = {
             topic.name: self._subscribe(Float64MultiArray, FLOAT64_MULTIARRAY, topic.name,
                                         DATA_QOS, True)
@@ -76,12 +126,15 @@ class RecorderNode(Node):
         self._subscribe(FaultEvent, "gra_interfaces/msg/FaultEvent", FAULT_EVENTS_TOPIC,
                         EVENTS_QOS, False)
 
-    def _write_run_info(self, scenario) -> None:
+    def _run_models(self, scenario):
         models_file = self.get_parameter("models").value
         if not models_file:
             raise ValueError("parameter models: empty; the recorder attaches the run's models "
                              "file, which `gra-sil run` writes")
-        nominal, plant = load_models(models_file, scenario)
+        return load_models(models_file, scenario)
+
+    def _write_run_info(self, scenario, models) -> None:
+        nominal, plant = models
         self.writer.add_metadata(SCENARIO_RECORD, scenario_metadata(scenario.to_dict()))
         self.writer.add_metadata(RUN_RECORD, {
             "controller": self.get_parameter("mode").value,
@@ -105,11 +158,21 @@ class RecorderNode(Node):
             elif topic == CLOCK_TOPIC:
                 sec, nsec = struct.unpack_from("<iI", raw, 4)
                 self.sim_ns = sec * 1_000_000_000 + nsec
-            self.writer.write(topic, type_name, raw, self.sim_ns)
+            if self.full is not None:
+                return
+            try:
+                self.writer.write(topic, type_name, raw, self.sim_ns)
+            except BagFullError as exc:  # the message is in; the file takes no more
+                self.full = exc
             self.count += 1
             self._last_msg = time.monotonic()
 
         return self.create_subscription(msg_type, topic, callback, qos, raw=True)
+
+    def _on_end(self, msg: String) -> None:
+        notice = read_end_notice(msg.data)
+        if notice is not None:
+            self.end = notice
 
     def tick(self) -> None:
         # Only data rows mean the run has started: fault events arrive before step 0.
@@ -120,53 +183,85 @@ class RecorderNode(Node):
                    if sub.get_publisher_count() < 1]
         self.announcer.tick(False, waiting)
 
-    def close(self) -> None:
+    def close(self, end: Mapping[str, str]) -> None:
+        """Record why the run ended (:data:`END_RECORD`), then close the bag."""
+        self.writer.add_metadata(END_RECORD, {
+            **end, "sim_time_s": f"{self.sim_ns / 1e9:g}", "messages": str(self.count)})
         self.writer.close()
 
 
 def main(argv: list[str] | None = None) -> int:
-    # rclpy's own SIGINT handler would shut the context down before the queue is drained, so
-    # the recorder handles SIGINT/SIGTERM itself: stop taking new work, drain, close the file.
-    rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
+    """Record until the end notice, a stop signal or a full disk; the exit status says which.
+
+    rclpy's own SIGINT handler would shut the context down before the queue is drained, so the
+    recorder handles SIGINT/SIGTERM itself: stop taking new work, drain, close the file.
+    """
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
+    orphan = OrphanCleanup()
+    rclpy.init(args=argv if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
     node: RecorderNode | None = None
     executor = EventsExecutor()
     try:
         node = RecorderNode()
         executor.add_node(node)
-        while rclpy.ok() and not stop:
+        while rclpy.ok() and not stop and node.end is None and node.full is None:
             executor.spin_once(timeout_sec=0.05)
             node.tick()
     except ExternalShutdownException:
         pass
-    except ValueError as exc:
+    except BagFullError as exc:  # before the file could even be opened with its reserve
         print(f"error: {exc}", file=sys.stderr, flush=True)
-        return 2
+        return EXIT_DISK_FULL
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return EXIT_SETUP
     finally:
         if node is not None:
-            _drain(node, executor)
-            node.close()
+            _drain(node, executor, expect_notice=not orphan.orphaned())
+            node.close(_end_record(node, stop, orphan))
             print(f"recorder: wrote {node.count} messages", file=sys.stderr, flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        release(node, executor)
+        orphan.clean()
+    if node is not None and node.full is not None:
+        print(f"error: {node.full}", file=sys.stderr, flush=True)
+        return EXIT_DISK_FULL
     return 0
 
 
-#: The drain ends after this long without a message.  In lockstep every node has had all its
-#: samples acknowledged by the recorder's readers before it exits, so what is left is already in
-#: this process; the pause only has to outlast the executor's hand-over.
-DRAIN_QUIET_S = 0.1
+def _end_record(node: RecorderNode, stop: list[int], orphan: OrphanCleanup) -> dict[str, str]:
+    """Why the run ended, as far as the recorder knows."""
+    if node.full is not None:
+        return {"reason": "disk-full", "node": "recorder", "detail": str(node.full)}
+    if node.end is not None:
+        return node.end
+    how = signal.Signals(stop[0]).name if stop else "the ROS context's shutdown"
+    if orphan.orphaned():
+        return {"reason": "bringup-died", "node": "bringup",
+                "detail": f"the bringup ended without an end notice; the recorder stopped on "
+                          f"{how} (its parent-death signal)"}
+    reason = "interrupted" if stop and stop[0] == signal.SIGINT else "terminated"
+    return {"reason": reason, "node": "recorder",
+            "detail": f"stopped by {how} without an end notice from the bringup"}
 
 
-def _drain(node: RecorderNode, executor: EventsExecutor) -> None:
-    """Take what is still queued after the stop signal (the context may be shut down already)."""
-    if not node.context.ok():
+def _drain(node: RecorderNode, executor: EventsExecutor, expect_notice: bool = True) -> None:
+    """Take what is still queued after the stop (the context may be shut down already).
+
+    The drain ends after :data:`DRAIN_QUIET_S` without a message, once the end notice is in
+    (or :data:`NOTICE_WAIT_S` has passed without one, unless none is expected: the bringup is
+    gone), and at the latest after :data:`DRAIN_MAX_S`; on a full disk there is nothing to
+    drain to.
+    """
+    if not node.context.ok() or node.full is not None:
         return
-    quiet_since = time.monotonic()
-    while time.monotonic() - quiet_since < DRAIN_QUIET_S:
+    start = quiet_since = time.monotonic()
+    while (now := time.monotonic()) - start < DRAIN_MAX_S:
+        noticed = node.end is not None or not expect_notice or now - start >= NOTICE_WAIT_S
+        if noticed and now - quiet_since >= DRAIN_QUIET_S:
+            return
         before = node.count
         executor.spin_once(timeout_sec=0.02)
         if node.count != before:

@@ -8,14 +8,27 @@ uses).  This base gives it what every node needs and nothing more:
 * a :class:`~gra_contract.lockstep.StepSync` that hands complete steps to ``on_step``;
 * the start barrier: a node announces itself on ``/gra/ready`` once every topic it publishes
   has all its subscribers matched, and the plant starts step 0 only when everyone has;
-* ``/diagnostics`` with compute-time percentiles, overruns, lost and repeated steps;
+* ``/diagnostics`` with compute-time percentiles, overruns, lost and repeated steps, sent at
+  least every :data:`HEARTBEAT_S` once the run is under way, so that the bringup tells a hung
+  node (silent) from one waiting for its inputs;
 * a fast ``spin_once`` main loop (DESIGN.md appendix: the events executor busy-loops, the
-  multi-threaded executor is slow) with clean shutdown on SIGINT/SIGTERM.
+  multi-threaded executor is slow) with clean shutdown on SIGINT/SIGTERM: an exception raised
+  because the shutdown began (a publish after it) is part of stopping, not a failure.
+
+It also holds what the bringup, the nodes and the recorder share about how a run ends:
+
+* the end notice on :data:`END_TOPIC` (latched): the bringup says why the run ended, the
+  recorder writes it into the bag and closes it (:func:`end_notice`, :func:`read_end_notice`);
+* the exit statuses of the processes (:data:`EXIT_FAILED`, :data:`EXIT_SETUP`,
+  :data:`EXIT_DISK_FULL`);
+* a node whose bringup died removes the run's stale shared-memory files on its way out
+  (:class:`gra_ros.shm.OrphanCleanup`).
 """
 
 from __future__ import annotations
 
 import faulthandler
+import json
 import math
 import signal
 import sys
@@ -40,6 +53,7 @@ from gra_contract.scenario import Scenario, load_scenario
 from gra_contract.topics import (
     CONSUMERS,
     DIAGNOSTICS_TOPIC,
+    END_REASONS,
     READY_TOPIC,
     Topic,
     consumed_by,
@@ -48,10 +62,20 @@ from gra_contract.topics import (
 from gra_design.bundle import load_models
 from gra_design.statespace import StateSpaceModel
 from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, check_fields
+from gra_ros.shm import OrphanCleanup
 
 #: Seconds between repeated ready announcements while a node waits for the run to start.
 ANNOUNCE_PERIOD = 0.25
+#: Once the run is under way a node reports on ``/diagnostics`` at least this often (wall
+#: seconds), whether or not a step came: a node silent for much longer is stuck.
+HEARTBEAT_S = 0.5
 
+#: Exit status of a process that failed during the run (its traceback is in its log).
+EXIT_FAILED = 1
+#: Exit status of a process that could not start (bad parameter, scenario or file).
+EXIT_SETUP = 2
+#: Exit status of the recorder when the bag's file system is full (the bag is closed).
+EXIT_DISK_FULL = 3
 
 class NodeSetupError(Exception):
     """A node cannot start (bad parameter, bad scenario); printed as one line, exit status 2."""
@@ -129,6 +153,7 @@ class GraNode(Node):
         self.sim_time = 0.0
         self.extra_status: dict[str, str] = {}
         self._wall_start = time.perf_counter()
+        self._last_report = -math.inf
         self.pubs: dict[Topic, rclpy.publisher.Publisher] = {
             topic: self.create_publisher(Float64MultiArray, topic.name, DATA_QOS)
             for topic in published_by(role)
@@ -217,7 +242,12 @@ class GraNode(Node):
             for step, rows in self.sync.offer(topic.key, row):
                 self.sim_time = step * self.scenario.dt
                 start = time.perf_counter()
-                self.on_step(step, rows)
+                try:
+                    self.on_step(step, rows)
+                except Exception:
+                    if not self.context.ok():  # a signal stopped the run mid-step
+                        return
+                    raise
                 self.stats.add(time.perf_counter() - start, budget=self.scenario.dt)
                 self.steps_done += 1
                 if self.steps_done % max(1, int(round(self.scenario.rate))) == 0:
@@ -269,6 +299,17 @@ class GraNode(Node):
         started = self.sync.next_step > 0 or self.sync.pending > 0
         self.announcer.tick(started, [] if started else self.unmatched())
 
+    def keep_alive(self) -> None:
+        """Called between spins: report at least every :data:`HEARTBEAT_S` once the first input
+        has come, so the bringup's watchdog sees this node alive while it waits for a step.
+
+        Not before: the bringup takes the plant's first report as the sign that the run began.
+        """
+        if self.finished or not (self.sync.next_step > 0 or self.sync.pending > 0):
+            return
+        if time.monotonic() - self._last_report >= HEARTBEAT_S:
+            self.publish_diagnostics()
+
     # -- health -------------------------------------------------------------------------------
     def status(self) -> dict[str, str]:
         """Node-specific health values for ``/diagnostics`` (override; asked only when a report
@@ -297,16 +338,21 @@ class GraNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = sim_stamp(self.sim_time)
         self.diag_pub.publish(msg)
+        self._last_report = time.monotonic()
 
     def finish(self) -> None:
         """Last step done: wait until every subscriber has all the data, then send the final
         health report (saying whether they did), and wait until it is delivered too.
 
         A final report therefore means this node's data are with the recorder: the bringup relies
-        on that when a node is slow to exit after it.
+        on that when a node is slow to exit after it.  Before the wait, a report saying
+        ``finishing``: the bringup's hang watchdog leaves the node alone while it waits (it
+        reports nothing then, and the waits have their own limits).
         """
         if self.finished:
             return
+        self.extra_status["finishing"] = "true"
+        self.publish_diagnostics()
         timeout = rclpy.duration.Duration(seconds=5.0)
         acked = all([pub.wait_for_all_acked(timeout) for pub in self.pubs.values()])
         self.extra_status["data_acked"] = str(acked).lower()
@@ -324,33 +370,88 @@ def sim_stamp(t: float) -> Time:
 def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> int:
     """The ``main()`` of every node: init, spin until finished or signalled, shut down.
 
-    Returns the process exit status: 0 when finished or stopped by SIGINT/SIGTERM, 2 for a setup
-    error (bad parameter or scenario, printed as one line), 1 for a failure during the run.
+    Returns the process exit status: 0 when finished or stopped by SIGINT/SIGTERM,
+    :data:`EXIT_SETUP` for a setup error (bad parameter or scenario, printed as one line),
+    :data:`EXIT_FAILED` for a failure during the run (its traceback goes to the log).  An
+    exception raised once a signal has begun the shutdown (a callback publishing on the dead
+    context) belongs to the stop and is not reported.
     """
     # `kill -USR1 <pid>` writes every thread's Python traceback to the node's log: the bringup
-    # does it before stopping a node that does not exit after its final report.
+    # does it before stopping a node that does not exit after its final report, or hangs.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    orphan = OrphanCleanup()
     rclpy.init(args=argv if argv is not None else sys.argv)
     node: GraNode | None = None
+    executor: EventsExecutor | None = None
     try:
         try:
             node = factory()
         except (NodeSetupError, ValueError, rclpy.exceptions.ParameterException) as exc:
             print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
-            return 2
+            return EXIT_SETUP
         node.lock_parameters()
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and not node.finished:
             executor.spin_once(timeout_sec=0.05)
             node.tick()
+            node.keep_alive()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     except Exception:  # noqa: BLE001 - report any failure with its traceback, then exit 1
+        if not rclpy.ok():
+            return 0
         traceback.print_exc()
-        return 1
+        return EXIT_FAILED
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        release(node, executor)
+        orphan.clean()
+
+
+def release(node: Node | None, executor: EventsExecutor | None) -> None:
+    """Destroy ``node`` and shut rclpy down, so the DDS participant is gone on return.
+
+    The events executor keeps the participant alive (its files in ``/dev/shm`` locked) until it
+    is shut down itself, so it goes first.
+    """
+    if executor is not None:
+        executor.shutdown()
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
+# -- how a run ends ---------------------------------------------------------------------------
+def end_notice(reason: str, node: str, detail: str) -> String:
+    """The :data:`END_TOPIC` message saying why the run ended.
+
+    Parameters
+    ----------
+    reason : str
+        One of :data:`END_REASONS`.
+    node : str
+        The process the end is due to (``bringup`` for a signal to the bringup).
+    detail : str
+        One line for the user.
+
+    Raises
+    ------
+    ValueError
+        If ``reason`` is not one of :data:`END_REASONS`.
+    """
+    if reason not in END_REASONS:
+        raise ValueError(f"end reason {reason!r} is not one of {list(END_REASONS)}")
+    return String(data=json.dumps({"reason": reason, "node": node, "detail": detail}))
+
+
+def read_end_notice(text: str) -> dict[str, str] | None:
+    """The ``reason``/``node``/``detail`` map of an :data:`END_TOPIC` message; ``None`` when
+    the text is not such a notice (a stray publisher)."""
+    try:
+        data = json.loads(text)
+    except ValueError:
+        return None
+    if not isinstance(data, dict) or data.get("reason") not in END_REASONS:
+        return None
+    return {key: str(data.get(key, "")) for key in ("reason", "node", "detail")}

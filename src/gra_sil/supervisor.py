@@ -10,20 +10,37 @@
 3. :meth:`~Supervisor.await_start`: announce ``bringup`` on the ready topic until the plant
    reports; it starts step 0 once every node and the recorder have matched all their topics;
 4. :meth:`~Supervisor.monitor`: show progress from ``/diagnostics`` until every node has
-   finished; a node that dies fails the run naming it, one that does not exit after its final
-   report is stopped (:class:`ExitWatchdog`);
-5. :meth:`~Supervisor.stop`: stop the recorder, which drains and closes the MCAP file;
+   finished; a node that dies, fails or hangs (silent for :data:`HANG_S`,
+   :class:`HangWatchdog`) ends the run naming it, one that does not exit after its final report
+   is stopped (:class:`ExitWatchdog`);
+5. :meth:`~Supervisor.stop`: stop what still runs, the nodes before the recorder (so nothing is
+   in flight when the bag closes), tell the recorder why the run ended (the end notice on
+   :data:`~gra_ros.node.END_TOPIC`, which it records as ``gra_sil.end``) and wait until it has
+   closed the file;
 6. :meth:`~Supervisor.collect`: the :class:`RunReport`, with a warning for every node whose
    last samples were not acknowledged.
 
-Whatever happens, every process is stopped when :meth:`~Supervisor.run` returns or raises.
+How a run ends (:class:`RunEnd`): every node finished (the only ending that returns); SIGINT
+(Ctrl-C) or SIGTERM to the bringup at any moment of the phases (:class:`StopSignals`; during the
+stop itself a signal is noted, and the stop goes on); a node killed, failing (exit status not
+0) or hung; the disk full (the recorder closes the bag in its reserve and exits with
+:data:`~gra_ros.node.EXIT_DISK_FULL`).  Each stops the run within about a second of the cause
+(a hang: :data:`HANG_S` after the node's last report) and raises :class:`GraphError` with one
+line naming the node, the cause and the state of the bag.  If the bringup itself is killed,
+the parent-death signal stops every process: the nodes exit, the recorder closes the bag
+(``bringup-died``).  Whatever happens, every process is stopped when :meth:`~Supervisor.run`
+returns or raises, and the Fast DDS shared-memory files the run's dead participants left are
+removed (:func:`gra_ros.shm.clean_stale_shm`): once the processes are gone, and again once the
+bringup's own participant is (its context's shutdown).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -36,21 +53,47 @@ from typing import Any
 
 from gra_contract.diagnostics import diagnostic_values
 from gra_contract.scenario import FaultEvent, Scenario
-from gra_contract.topics import DIAGNOSTICS_TOPIC, INJECT_SERVICE, NODES
+from gra_contract.topics import DIAGNOSTICS_TOPIC, END_TOPIC, INJECT_SERVICE, NODES
 from gra_ros.client import RosClient
-from gra_ros.messages import DIAGNOSTICS_QOS
-from gra_ros.node import ReadyAnnouncer
+from gra_ros.messages import DIAGNOSTICS_QOS, LATCHED_QOS
+from gra_ros.node import EXIT_DISK_FULL, ReadyAnnouncer, end_notice
+from gra_ros.shm import clean_stale_shm, process_start_time
+from gra_sil.endings import (
+    EXIT_GRACE_S,
+    HANG_S,
+    ExitWatchdog,
+    GraphError,
+    HangWatchdog,
+    Interrupted,
+    RunEnd,
+    StopSignals,
+    bag_state,
+    describe_exit,
+    signal_end,
+)
 from gra_sil.progress import ProgressLine
 
-#: A node that has sent its final report (its data are acknowledged by then) and is still
-#: running this many seconds later is stopped, and the run says so (see :class:`ExitWatchdog`).
-EXIT_GRACE_S = 10.0
+__all__ = [
+    "EXIT_GRACE_S", "HANG_S", "RECORDER", "ExitWatchdog", "GraphError", "GraphPlan",
+    "HangWatchdog", "NodeProcess", "RunEnd", "RunReport", "StopSignals", "Supervisor",
+    "describe_exit", "stop_processes",
+]
+
 #: The one process that ends only when told to, after the nodes: it closes the bag.
 RECORDER = "recorder"
-
-
-class GraphError(RuntimeError):
-    """The run failed; the message names the node and quotes its last log lines."""
+#: Nodes still running this long after SIGTERM get SIGKILL.
+NODE_STOP_S = 1.0
+#: The recorder has this long to drain and close the bag after the end notice (it takes a
+#: fraction of a second; a large bag's ``fsync`` may take longer) before it is signalled.
+RECORDER_CLOSE_S = 10.0
+#: How long a recorder still starting has to match the end notice before it gets SIGTERM.
+NOTICE_MATCH_S = 0.5
+#: After SIGKILL, how long to wait for the process to be gone.
+KILL_WAIT_S = 2.0
+#: When a signal came after every node had finished.
+_DRAIN = "during the final drain, after every node had finished"
+#: The last line of a Python traceback: ``RuntimeError: ...``.
+_EXCEPTION_LINE = re.compile(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt|Exit)\b")
 
 
 @dataclass
@@ -65,6 +108,7 @@ class RunReport:
     fault_responses: list[tuple[str, bool, str]]
     log_dir: Path
     warnings: list[str] = field(default_factory=list)
+    end: RunEnd | None = None
 
     @property
     def steps_per_second(self) -> float:
@@ -105,7 +149,8 @@ class NodeProcess:
         self._log = log_path.open("wb")
         self.popen = subprocess.Popen(
             cmd, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_die_with_parent,
+            stdin=subprocess.DEVNULL, start_new_session=True,
+            preexec_fn=functools.partial(_die_with_parent, os.getpid()),
         )
 
     def poll(self) -> int | None:
@@ -120,7 +165,23 @@ class NodeProcess:
             return ""
         return "\n".join(deque(text, maxlen=lines))
 
-    def stop(self, sig: int = signal.SIGINT, wait: float = 5.0) -> int | None:
+    def error_line(self) -> str:
+        """The log's last error line: ``error: ...`` or a traceback's ``SomeError: ...``."""
+        for line in reversed(self.tail(60).splitlines()):
+            line = line.strip()
+            if line.startswith("error:") or _EXCEPTION_LINE.match(line):
+                return line[:300]
+        return ""
+
+    def send(self, sig: int) -> None:
+        """Send ``sig`` unless the process has exited."""
+        if self.popen.poll() is None:
+            try:
+                self.popen.send_signal(sig)
+            except OSError:  # exited meanwhile
+                pass
+
+    def stop(self, sig: int = signal.SIGTERM, wait: float = 5.0) -> int | None:
         """Send ``sig`` unless it has exited, SIGKILL it after ``wait`` s; its exit status."""
         if self.popen.poll() is None:
             try:
@@ -128,75 +189,47 @@ class NodeProcess:
                 self.popen.wait(timeout=wait)
             except subprocess.TimeoutExpired:
                 self.popen.kill()
-                self.popen.wait(timeout=5.0)
+                self.popen.wait(timeout=KILL_WAIT_S)
         self._log.close()
         return self.popen.returncode
 
 
-def _die_with_parent() -> None:
-    """In the child: get SIGTERM when the bringup dies, so no node outlives its run (Linux)."""
+def stop_processes(procs: Iterable[NodeProcess], wait: float) -> None:
+    """SIGTERM every process still running at once; SIGKILL those left after ``wait`` s."""
+    procs = list(procs)
+    for proc in procs:
+        proc.send(signal.SIGTERM)
+    reap(procs, wait)
+
+
+def reap(procs: Iterable[NodeProcess], wait: float) -> None:
+    """Wait up to ``wait`` s in all for the processes to exit; SIGKILL those still there.
+
+    No second SIGTERM: a node whose shutdown has begun may have given up its handler by then,
+    and would die on the spot instead of removing its shared-memory files.
+    """
+    deadline = time.monotonic() + wait
+    for proc in procs:
+        try:
+            proc.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.popen.kill()
+        proc.stop(wait=KILL_WAIT_S)
+
+
+def _die_with_parent(parent: int) -> None:
+    """In the child: get SIGTERM when the bringup dies, so no node outlives its run (Linux).
+
+    If the bringup died before this ran (the signal would never come), stop at once.
+    """
     try:
         import ctypes
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except OSError:
         pass
-
-
-def describe_exit(code: int | None) -> str:
-    """An exit status in words: ``finished``, ``killed by SIGKILL``, ``still running``..."""
-    if code is None:
-        return "still running"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return {0: "finished", 1: "failed", 2: "setup error"}.get(code, "error")
-
-
-class ExitWatchdog:
-    """Stops nodes that sent their final report but did not exit within ``grace_s``.
-
-    Seen once (one run of a ``reproduce``; 50 further 10 s runs did not repeat it): every node
-    had finished and the bag was complete, yet a process never exited and the run hit its
-    timeout.  A final report comes only after the node's data are acknowledged by every
-    subscriber, so nothing is lost by stopping it.  Each such stop adds a line to
-    :attr:`warnings` naming the node and its log, where its threads' tracebacks are.
-    """
-
-    def __init__(self, procs: Mapping[str, NodeProcess], workers: Iterable[str],
-                 grace_s: float = EXIT_GRACE_S) -> None:
-        self.procs = procs
-        self.workers = tuple(workers)
-        self.grace_s = grace_s
-        #: When each node's final report was first seen (``time.monotonic``).
-        self.final_at: dict[str, float] = {}
-        #: The nodes stopped so far; their exit status is not a failure of the run.
-        self.stopped: set[str] = set()
-        self.warnings: list[str] = []
-
-    def check(self, diagnostics: Mapping[str, Mapping[str, str]], now: float) -> None:
-        """Note new final reports and stop every node still running ``grace_s`` after its own."""
-        for name in self.workers:
-            if diagnostics.get(name, {}).get("final") == "true":
-                self.final_at.setdefault(name, now)
-        for name, since in self.final_at.items():
-            proc = self.procs[name]
-            if name in self.stopped or proc.poll() is not None or now - since < self.grace_s:
-                continue
-            self.stopped.add(name)
-            # Every node dumps its threads' Python tracebacks to its log on SIGUSR1 (run_node).
-            try:
-                os.kill(proc.popen.pid, signal.SIGUSR1)
-                time.sleep(0.5)
-            except OSError:  # it exited meanwhile
-                pass
-            code = proc.stop(signal.SIGTERM, wait=3.0)
-            self.warnings.append(
-                f"node '{name}' sent its final report but had not exited {self.grace_s:g} s "
-                f"later; stopped it ({describe_exit(code)}); where it was stuck is at the end "
-                f"of {proc.log_path}")
+    if os.getppid() != parent:
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 class Supervisor:
@@ -211,6 +244,9 @@ class Supervisor:
         Where progress goes; default none.
     """
 
+    #: Decorator for the bringup's entry point (:meth:`StopSignals.guard`).
+    guard = staticmethod(StopSignals.guard)
+
     def __init__(self, plan: GraphPlan, ros: RosClient,
                  progress: ProgressLine | None = None) -> None:
         self.plan = plan
@@ -221,12 +257,17 @@ class Supervisor:
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.fault_responses: list[tuple[str, bool, str]] = []
         self.watchdog = ExitWatchdog(self.procs, NODES)
+        self.hang = HangWatchdog()
         self.deadline = math.inf
         self.started_at = math.nan
         self.wall_time = math.nan
         #: Every node has finished (or been stopped by the watchdog).
         self.finished = False
+        self.signals = StopSignals()
         self._announcer: ReadyAnnouncer | None = None
+        self._end_pub: Any = None
+        # Files older than the bringup cannot be the run's.
+        self._since = process_start_time(os.getpid()) or time.time()
 
     def run(self) -> RunReport:
         """All phases in order; every process is stopped on the way out.
@@ -234,26 +275,67 @@ class Supervisor:
         Raises
         ------
         GraphError
-            If a node dies or reports a failure, a scenario fault is refused, or the run times
-            out.
+            For every ending but the normal one: a node died, failed or hung, the disk is full,
+            SIGINT/SIGTERM came, a scenario fault was refused, the run timed out.  One line
+            naming the node and the cause; its ``end`` is what the bag records.
         """
+        with self.signals:
+            try:
+                end = self.stop(self._phases())
+            finally:
+                self.signals.armed = False
+                self.close()
+                self.progress.close()
+        if end.failed:
+            raise GraphError(f"{end.line()}; {bag_state(self.plan.bag)}", end)
+        return self.collect(end)
+
+    def _phases(self) -> RunEnd:
+        """:meth:`start` to :meth:`monitor`, and how they ended."""
         try:
-            self.start()
-            self.inject()
-            self.await_start()
-            self.monitor()
-            self.stop()
-            return self.collect()
-        finally:
-            self.close()
+            try:
+                self.start()
+                self.inject()
+                self.await_start()
+                self.monitor()
+            finally:
+                self.signals.armed = False  # from here on a signal must not cut the stop short
+        except GraphError as exc:
+            if not self.signals.received:
+                return exc.end or RunEnd("error", "bringup", str(exc))
+            return self._signal_end()
+        except Exception:
+            if not self.signals.received:
+                raise
+            return self._signal_end()  # rclpy turned the Interrupted into its own error
+        except Interrupted:
+            return self._signal_end()
+        return RunEnd("finished", "graph", f"all {self.plan.scenario.n_steps} steps done")
+
+    def _signal_end(self) -> RunEnd:
+        done = self.procs and all(self.procs[n].poll() == 0 for n in NODES)
+        return signal_end(self.signals.received[0], _DRAIN if done else self._where())
 
     def start(self) -> None:
         """Spawn the processes, write ``run.json``, subscribe to ``/diagnostics``."""
         from diagnostic_msgs.msg import DiagnosticArray
+        from std_msgs.msg import String
 
         plan = self.plan
-        for name, cmd in plan.commands.items():
-            self.procs[name] = NodeProcess(name, cmd, plan.env, plan.log_dir / f"{name}.log")
+        # First, so the recorder matches it while it starts: the end notice may come early.
+        self._end_pub = self.ros.node.create_publisher(String, END_TOPIC, LATCHED_QOS)
+        domain, since = self.ros.domain_id, self._since
+
+        def clean_after_shutdown() -> None:  # None: rclpy calls a plain callback's result too
+            clean_stale_shm(domain, since)
+
+        # The bringup's own participant leaves files too when a peer was killed (the peer's
+        # reference to its port is never dropped): clean again once it is gone.
+        self.ros.context.on_shutdown(clean_after_shutdown)
+        with self.signals.deferred():
+            for name, cmd in plan.commands.items():
+                self.procs[name] = NodeProcess(name, cmd, plan.env,
+                                               plan.log_dir / f"{name}.log")
         # Where to find this run's processes (e.g. to inject faults or stop one by hand).
         (plan.log_dir / "run.json").write_text(json.dumps({
             "domain_id": self.ros.domain_id, "bag": str(plan.bag),
@@ -265,8 +347,11 @@ class Supervisor:
         self.deadline = time.monotonic() + plan.timeout
 
     def _on_diagnostics(self, msg: Any) -> None:
+        now = time.monotonic()
         for status in msg.status:
-            self.diagnostics[status.name.removeprefix("gra/")] = diagnostic_values(status)
+            name = status.name.removeprefix("gra/")
+            self.diagnostics[name] = diagnostic_values(status)
+            self.hang.report(name, now)
 
     def inject(self) -> None:
         """Once the fault node offers its service, send it the plan's faults.
@@ -295,10 +380,10 @@ class Supervisor:
                 resp = self.ros.call(InjectFault, INJECT_SERVICE, req, 5.0, attempts=3)
             except TimeoutError as exc:
                 self._check_procs()  # a node that died meanwhile is the better explanation
-                raise GraphError(f"scenario fault {label}: {exc}") from None
+                raise self._error("faults", f"scenario fault {label}: {exc}") from None
             self.fault_responses.append((label, resp.success, resp.message))
             if not resp.success:
-                raise GraphError(f"scenario fault {label} refused: {resp.message}")
+                raise self._error("faults", f"scenario fault {label} refused: {resp.message}")
 
     def await_start(self) -> None:
         """Announce ``bringup`` on the ready topic until the plant reports: step 0 is near."""
@@ -306,6 +391,7 @@ class Supervisor:
         while "plant" not in self.diagnostics and not self.finished:
             self._announcer.tick(False, [])
             self._watch()
+        self.hang.arm(time.monotonic())
 
     def monitor(self) -> None:
         """Watch processes, diagnostics and progress until every node has finished."""
@@ -313,21 +399,74 @@ class Supervisor:
             self._watch()
         self.wall_time = time.monotonic() - self.started_at
 
-    def stop(self) -> None:
-        """Collect the final reports still in flight, then stop the recorder (closes the bag).
+    def stop(self, end: RunEnd) -> RunEnd:
+        """Stop what still runs, then have the recorder close the bag; the run's end.
 
-        Raises
-        ------
-        GraphError
-            If the recorder does not exit cleanly.
+        After a failure the nodes are stopped first (a hung one after its tracebacks are
+        dumped), so that nothing is in flight when the recorder drains; after a normal end the
+        final reports still in flight are collected.  The recorder then gets the end notice.
+        The end returned is ``end``, unless a signal came while the recorder closed a finished
+        run, or the recorder itself failed.
         """
-        self.ros.spin_until(lambda: all(self.diagnostics.get(n, {}).get("final") == "true"
-                                        for n in NODES), 1.0)
-        code = self.procs[RECORDER].stop(signal.SIGINT, wait=30.0)
-        if code != 0:
-            raise self._exit_error(RECORDER, code)
+        nodes = [self.procs[n] for n in NODES if n in self.procs]
+        if end.failed:
+            self._signal_nodes(end)
+        else:
+            self.ros.spin_until(lambda: all(self.diagnostics.get(n, {}).get("final") == "true"
+                                            for n in NODES), 1.0)
+        end = self._stop_recorder(end)
+        reap(nodes, NODE_STOP_S)
+        return end
 
-    def collect(self) -> RunReport:
+    def _signal_nodes(self, end: RunEnd) -> None:
+        """SIGTERM to every node still running (a hung one SIGKILL, after SIGUSR1 had it dump
+        its tracebacks); a node stops publishing at the signal, so the recorder can drain
+        while they exit."""
+        if end.reason == "node-hung" and end.node in self.procs:
+            hung = self.procs[end.node]
+            hung.send(signal.SIGUSR1)  # its threads' tracebacks to its log (run_node)
+            time.sleep(0.2)
+            hung.send(signal.SIGKILL)  # stuck in a callback, it would not see SIGTERM
+        for name in NODES:
+            if name in self.procs:
+                self.procs[name].send(signal.SIGTERM)
+
+    def _stop_recorder(self, end: RunEnd) -> RunEnd:
+        """Send the end notice (SIGTERM to a recorder that has not matched it yet), wait for
+        the bag to be closed; the end, updated by a late signal or a recorder failure."""
+        recorder = self.procs.get(RECORDER)
+        if recorder is None or recorder.poll() is not None:
+            return self._recorder_end(end, None if recorder is None else recorder.poll())
+        self._notify(recorder, end)
+        deadline = time.monotonic() + RECORDER_CLOSE_S
+        while recorder.poll() is None and time.monotonic() < deadline:
+            self.ros.executor.spin_once(timeout_sec=0.05)
+            if not end.failed and self.signals.received:
+                end = signal_end(self.signals.received[0], _DRAIN)
+                self._notify(recorder, end)
+        return self._recorder_end(end, recorder.stop(signal.SIGTERM, wait=KILL_WAIT_S))
+
+    def _notify(self, recorder: NodeProcess, end: RunEnd) -> None:
+        """The end notice (latched); a recorder still starting gets it once it matches, or
+        SIGTERM after :data:`NOTICE_MATCH_S` (it may still get the notice while it drains)."""
+        if self._end_pub is None:
+            recorder.send(signal.SIGTERM)
+            return
+        pub = self._end_pub
+        pub.publish(end_notice(end.reason, end.node, end.detail))
+        if not self.ros.spin_until(lambda: pub.get_subscription_count() > 0
+                                   or recorder.poll() is not None, NOTICE_MATCH_S):
+            recorder.send(signal.SIGTERM)
+
+    def _recorder_end(self, end: RunEnd, code: int | None) -> RunEnd:
+        """``end``, or the recorder's own failure when it is the worse news."""
+        if code in (None, 0) or (end.failed and code != EXIT_DISK_FULL):
+            return end
+        if end.reason == "disk-full":
+            return end
+        return self._exit_end(RECORDER, code)
+
+    def collect(self, end: RunEnd | None = None) -> RunReport:
         """The report, after the closing progress line and any warnings (on stderr)."""
         sc, wall = self.plan.scenario, self.wall_time
         if self.progress.enabled:
@@ -342,15 +481,19 @@ class Supervisor:
         for text in warnings:
             print(f"warning: {text}", file=sys.stderr, flush=True)
         return RunReport(self.plan.bag, self.ros.domain_id, sc, wall, self.diagnostics,
-                         self.fault_responses, self.plan.log_dir, warnings)
+                         self.fault_responses, self.plan.log_dir, warnings, end)
 
     def close(self) -> None:
-        """Stop every process still running (idempotent)."""
-        for proc in self.procs.values():
-            proc.stop(signal.SIGINT)
+        """Stop every process still running, nodes then recorder (idempotent), and remove the
+        shared-memory files the run's dead participants left."""
+        stop_processes([p for n, p in self.procs.items() if n != RECORDER], NODE_STOP_S)
+        if RECORDER in self.procs:
+            stop_processes([self.procs[RECORDER]], RECORDER_CLOSE_S)
+        if self.procs:
+            clean_stale_shm(self.ros.domain_id, self._since)
 
     def _watch(self) -> None:
-        """One round of :meth:`monitor`: spin, check the processes, the watchdog, the time."""
+        """One round of :meth:`monitor`: spin, check the processes, the watchdogs, the time."""
         self.ros.executor.spin_once(timeout_sec=0.05)
         self._check_procs()
         now = time.monotonic()
@@ -358,9 +501,10 @@ class Supervisor:
         if all(self.procs[n].poll() == 0 or n in self.watchdog.stopped for n in NODES):
             self.finished = True
             return
+        self._check_hang(now)
         if now > self.deadline:
-            raise GraphError(f"timed out after {self.plan.timeout:g} s (steps so far: "
-                             f"{self.diagnostics.get('plant', {}).get('step', '0')})")
+            raise self._error("bringup", f"timed out after {self.plan.timeout:g} s "
+                                         f"{self._where()}")
         if self.progress.due():
             sc = self.plan.scenario
             step = int(self.diagnostics.get("plant", {}).get("step", "0"))
@@ -369,6 +513,27 @@ class Supervisor:
             self.progress.status(f"  t = {sim_t:6.2f} / {sc.duration:g} s   real-time factor "
                                  f"{rtf:5.2f}   step {step}/{sc.n_steps}")
 
+    def _check_hang(self, now: float) -> None:
+        """Fail naming a running node that has not reported for :data:`HANG_S` (one that is
+        waiting for its last data to be acknowledged, or has finished, is not watched)."""
+        watched = [n for n in NODES if self.procs[n].poll() is None
+                   and "true" not in (self.diagnostics.get(n, {}).get(k) for k in
+                                      ("final", "finishing"))]
+        if self.hang.silent(watched, now) is None:
+            return
+        # Reports may be waiting in this process (it was slow itself): take them first.
+        self.ros.spin_until(lambda: self.hang.silent(watched, time.monotonic()) is None, 0.1)
+        found = self.hang.silent(watched, time.monotonic())
+        if found is None:
+            return
+        name, quiet = found
+        step = self.diagnostics.get(name, {}).get("step", "0")
+        raise GraphError(f"node '{name}' hung", RunEnd(
+            "node-hung", name,
+            f"hung: no report for {quiet:.1f} s (limit {HANG_S:g} s), the last at its step "
+            f"{step}; stopped with SIGKILL, its threads' tracebacks are in "
+            f"{self.procs[name].log_path}"))
+
     def _spin_until(self, done: Callable[[], bool], what: str) -> None:
         """Spin until ``done()``, failing if a node dies or the run's time is up."""
         def checked() -> bool:
@@ -376,7 +541,8 @@ class Supervisor:
             return done()
 
         if not self.ros.spin_until(checked, self.deadline - time.monotonic()):
-            raise GraphError(f"timed out after {self.plan.timeout:g} s waiting for {what}")
+            raise self._error("bringup", f"timed out after {self.plan.timeout:g} s waiting "
+                                         f"for {what}")
 
     def _check_procs(self) -> None:
         """Fail if a node ended other than by finishing (the recorder ends only when told)."""
@@ -384,9 +550,34 @@ class Supervisor:
             code = proc.poll()
             if code is None or (code == 0 and name != RECORDER) or name in self.watchdog.stopped:
                 continue
-            raise self._exit_error(name, code)
+            end = self._exit_end(name, code)
+            raise GraphError(end.line(), end)
 
-    def _exit_error(self, name: str, code: int | None) -> GraphError:
+    def _exit_end(self, name: str, code: int | None) -> RunEnd:
+        """The end of a run whose process ``name`` exited with ``code``."""
         proc = self.procs[name]
-        return GraphError(f"node '{name}' exited with status {code} ({describe_exit(code)}); "
-                          f"last log lines of {proc.log_path}:\n{proc.tail()}")
+        if name == RECORDER and code == EXIT_DISK_FULL:
+            cause = proc.error_line().removeprefix("error: ") or "its file system is full"
+            return RunEnd("disk-full", name, f"stopped the run: {cause}")
+        if code is not None and code < 0:
+            return RunEnd("node-killed", name, f"was {describe_exit(code)} {self._where()}; "
+                                               f"log: {proc.log_path}")
+        if code == 0:
+            return RunEnd("node-failed", name, f"exited before the end of the run "
+                                               f"{self._where()}; log: {proc.log_path}")
+        cause = proc.error_line() or "no error line in its log"
+        return RunEnd("node-failed", name, f"{describe_exit(code)} (exit status {code}) "
+                                           f"{self._where()}: {cause}; log: {proc.log_path}")
+
+    def _error(self, node: str, detail: str) -> GraphError:
+        end = RunEnd("error", node, detail)
+        return GraphError(end.line(), end)
+
+    def _where(self) -> str:
+        """``after t = 1.25 s (step 250 of 6000)`` (the plant's latest report), or ``during
+        start-up, before step 0``."""
+        if "plant" not in self.diagnostics:
+            return "during start-up, before step 0"
+        sc = self.plan.scenario
+        step = int(self.diagnostics["plant"].get("step", "0"))
+        return f"after t = {step * sc.dt:g} s (step {step} of {sc.n_steps})"

@@ -1,0 +1,279 @@
+"""How a run of the graph ends: the reasons, the signals to the bringup, the hang watchdog.
+
+A run ends in one of the ways of :data:`gra_ros.node.END_REASONS`; :class:`RunEnd` holds the
+reason, the process it is due to and one line of detail.  The bag records it (the recorder
+writes the ``gra_sil.end`` record from the bringup's end notice), and for every ending but a
+normal one the bringup raises :class:`GraphError` with that line and the state of the bag
+(:func:`bag_state`).
+
+SIGINT (Ctrl-C) and SIGTERM to the bringup end a run in order rather than with a traceback
+(:class:`StopSignals`); :class:`HangWatchdog` finds a node that stopped reporting, and
+:class:`ExitWatchdog` one that does not exit after its final report.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+from gra_bag import MCAP_MAGIC, is_mcap
+from gra_ros.node import EXIT_DISK_FULL, EXIT_FAILED, EXIT_SETUP
+
+#: A node that has sent its final report (its data are acknowledged by then) and is still
+#: running this many seconds later is stopped, and the run says so (see :class:`ExitWatchdog`).
+EXIT_GRACE_S = 10.0
+#: A node silent this long once the run is under way is hung (nodes report at least every
+#: :data:`gra_ros.node.HEARTBEAT_S`, stepping or waiting; see :class:`HangWatchdog`).
+HANG_S = 2.0
+
+
+@dataclass(frozen=True)
+class RunEnd:
+    """Why a run ended: the bag's ``gra_sil.end`` record, and the user's one line.
+
+    Attributes
+    ----------
+    reason : str
+        One of :data:`gra_ros.node.END_REASONS`.
+    node : str
+        The process the end is due to: a node, ``recorder``, ``bringup`` (a signal to it, a
+        timeout) or ``graph`` (every node finished).
+    detail : str
+        One line.
+    """
+
+    reason: str
+    node: str
+    detail: str
+
+    @property
+    def failed(self) -> bool:
+        return self.reason != "finished"
+
+    def line(self) -> str:
+        """``node 'observer': was killed by SIGKILL at t = 3.1 s ...`` (one line)."""
+        who = self.node if self.node in ("bringup", "graph") else f"node '{self.node}'"
+        return f"{who}: {self.detail}"
+
+
+class GraphError(RuntimeError):
+    """The run failed; the message is one line naming the node and the cause.
+
+    ``end`` is why the run ended, as the bag records it (``None`` for errors before it began).
+    """
+
+    def __init__(self, message: str, end: RunEnd | None = None) -> None:
+        super().__init__(message)
+        self.end = end
+
+
+def describe_exit(code: int | None) -> str:
+    """An exit status in words: ``finished``, ``killed by SIGKILL``, ``still running``..."""
+    if code is None:
+        return "still running"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return {0: "finished", EXIT_FAILED: "failed", EXIT_SETUP: "setup error",
+            EXIT_DISK_FULL: "disk full"}.get(code, "error")
+
+
+class ExitWatchdog:
+    """Stops nodes that sent their final report but did not exit within ``grace_s``.
+
+    Seen once (one run of a ``reproduce``; 50 further 10 s runs did not repeat it): every node
+    had finished and the bag was complete, yet a process never exited and the run hit its
+    timeout.  A final report comes only after the node's data are acknowledged by every
+    subscriber, so nothing is lost by stopping it.  Each such stop adds a line to
+    :attr:`warnings` naming the node and its log, where its threads' tracebacks are.
+    """
+
+    def __init__(self, procs: Mapping[str, Any], workers: Iterable[str],
+                 grace_s: float = EXIT_GRACE_S) -> None:
+        self.procs = procs
+        self.workers = tuple(workers)
+        self.grace_s = grace_s
+        #: When each node's final report was first seen (``time.monotonic``).
+        self.final_at: dict[str, float] = {}
+        #: The nodes stopped so far; their exit status is not a failure of the run.
+        self.stopped: set[str] = set()
+        self.warnings: list[str] = []
+
+    def check(self, diagnostics: Mapping[str, Mapping[str, str]], now: float) -> None:
+        """Note new final reports and stop every node still running ``grace_s`` after its own."""
+        for name in self.workers:
+            if diagnostics.get(name, {}).get("final") == "true":
+                self.final_at.setdefault(name, now)
+        for name, since in self.final_at.items():
+            proc = self.procs[name]
+            if name in self.stopped or proc.poll() is not None or now - since < self.grace_s:
+                continue
+            self.stopped.add(name)
+            # Every node dumps its threads' Python tracebacks to its log on SIGUSR1 (run_node).
+            try:
+                os.kill(proc.popen.pid, signal.SIGUSR1)
+                time.sleep(0.5)
+            except OSError:  # it exited meanwhile
+                pass
+            code = proc.stop(signal.SIGTERM, wait=3.0)
+            self.warnings.append(
+                f"node '{name}' sent its final report but had not exited {self.grace_s:g} s "
+                f"later; stopped it ({describe_exit(code)}); where it was stuck is at the end "
+                f"of {proc.log_path}")
+
+
+class HangWatchdog:
+    """Finds a node that stopped reporting while the run is under way: it is hung.
+
+    Once the run is under way every node reports on ``/diagnostics`` at least every
+    :data:`gra_ros.node.HEARTBEAT_S` from its main loop, whether a step came or not
+    (:meth:`gra_ros.node.GraNode.keep_alive`); so a node silent for ``hang_s`` is stuck inside
+    a step (or stopped), not waiting for one.  In lockstep the whole graph then stands still:
+    no step for ``hang_s``.  Armed when the plant first reports.
+    """
+
+    def __init__(self, hang_s: float = HANG_S) -> None:
+        self.hang_s = hang_s
+        self.armed_at: float | None = None
+        #: When each node's latest report came (``time.monotonic``).
+        self.last_report: dict[str, float] = {}
+
+    def arm(self, now: float) -> None:
+        if self.armed_at is None:
+            self.armed_at = now
+
+    def report(self, name: str, now: float) -> None:
+        self.last_report[name] = now
+
+    def silent(self, watched: Iterable[str], now: float) -> tuple[str, float] | None:
+        """The first of ``watched`` silent for more than ``hang_s``, and for how long."""
+        if self.armed_at is None:
+            return None
+        for name in watched:
+            quiet = now - max(self.last_report.get(name, self.armed_at), self.armed_at)
+            if quiet > self.hang_s:
+                return name, quiet
+        return None
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM to the bringup, raised where the main thread was (see
+    :class:`StopSignals`); a ``BaseException`` so that no ``except Exception`` swallows it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class StopSignals:
+    """SIGINT and SIGTERM to the bringup as an orderly end of the run, never a traceback.
+
+    While :attr:`armed`, the first signal raises :class:`Interrupted` wherever the main thread
+    is (in the phases up to :meth:`Supervisor.monitor`: nothing is lost by leaving them
+    anywhere; inside rclpy's C++ code it may come out as another error, which the caller then
+    takes for the signal); once disarmed (the stop sequence, which must not be cut short)
+    signals are only noted in :attr:`received`.  The previous handlers come back on exit; an
+    enclosing ``StopSignals`` is disarmed then, as the run it guards is over.  Outside the main
+    thread (where Python delivers no signals) it does nothing.
+    """
+
+    _active: ClassVar[StopSignals | None] = None
+
+    def __init__(self) -> None:
+        self.armed = True
+        self.received: list[int] = []
+        self._saved: dict[int, Any] | None = None
+        self._outer: StopSignals | None = None
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            self._outer, StopSignals._active = StopSignals._active, self
+            self._saved = {sig: signal.signal(sig, self._handle)
+                           for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        if self._saved is None:
+            return
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
+        StopSignals._active = self._outer
+        if self._outer is not None:
+            self._outer.armed = False
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A block no signal may cut short (starting a process: a child between ``fork`` and
+        ``exec`` runs this handler too): a signal in it is raised at its end."""
+        armed, self.armed = self.armed, False
+        try:
+            yield
+        finally:
+            self.armed = armed
+        if armed and self.received:
+            self.armed = False
+            raise Interrupted(self.received[0])
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        self.received.append(signum)
+        if self.armed:
+            self.armed = False
+            raise Interrupted(signum)
+
+    @staticmethod
+    def guard(func: Callable[..., Any]) -> Callable[..., Any]:
+        """Decorator of the bringup's entry point: a signal before the supervisor takes over
+        (building the models, say) ends it with a one-line :class:`GraphError` too."""
+        def stopped(signum: int) -> GraphError:
+            end = signal_end(signum, "during start-up, before any node was started")
+            return GraphError(f"{end.line()}; nothing was recorded", end)
+
+        @functools.wraps(func)
+        def guarded(*args: Any, **kwargs: Any) -> Any:
+            with StopSignals() as signals:
+                try:
+                    return func(*args, **kwargs)
+                except Interrupted as exc:
+                    raise stopped(exc.signum) from None
+                except GraphError:
+                    raise
+                except Exception:
+                    # Raised inside a C extension (rclpy, an import), the Interrupted comes out
+                    # as that extension's error: after a signal, the signal is the news.
+                    if not signals.received:
+                        raise
+                    raise stopped(signals.received[0]) from None
+
+        return guarded
+
+
+def signal_end(signum: int, when: str) -> RunEnd:
+    """The end of a run stopped by ``signum`` to the bringup ``when`` (``at t = 3 s``...)."""
+    words = "Ctrl-C (SIGINT)" if signum == signal.SIGINT else signal.Signals(signum).name
+    reason = "interrupted" if signum == signal.SIGINT else "terminated"
+    return RunEnd(reason, "bringup", f"stopped by {words} {when}")
+
+
+def bag_state(bag: Path) -> str:
+    """Whether ``bag`` is there and ends with its footer, in words for the user's line."""
+    try:
+        with bag.open("rb") as fh:
+            fh.seek(-len(MCAP_MAGIC), os.SEEK_END)
+            tail = fh.read()
+    except FileNotFoundError:
+        return "no bag was written"
+    except OSError:
+        tail = b""
+    if is_mcap(tail):
+        return f"bag {bag} is complete"
+    return f"bag {bag} has no footer: `gra-sil bag repair {bag}` rewrites it"
