@@ -385,3 +385,129 @@ def test_bank_constructor_and_reset():
     bank.reset()
     assert bank.time == 0.0 and bank.pending() == [] and bank.truth()[0] == 0
     np.testing.assert_array_equal(bank.deflection, np.zeros(3))
+
+
+# -- requests as the fault service takes them (gra_faults.faults.resolve_request) --------------
+def _runtime_at(step: int, duration: float = 10.0):
+    from gra_contract.scenario import load_scenario
+    from gra_faults.runtime import FaultRuntime
+
+    sc = load_scenario("normal").with_overrides(duration=duration)
+    rt = FaultRuntime(sc)
+    for k in range(step):
+        rt.on_command(np.array([k, k * sc.dt, 0.0, 0.0, 0.0]))
+    return sc, rt
+
+
+def test_start_time_zero_means_the_next_step_whenever_the_request_comes():
+    from gra_contract.scenario import FaultEvent
+    from gra_faults.faults import NEXT_STEP, resolve_request
+
+    sc, rt = _runtime_at(400)
+    event = FaultEvent(surface="roa", kind="none", start_time=NEXT_STEP)
+    resolved = resolve_request(event, rt.now, sc.rate, sc.n_steps)
+    assert resolved.start_time == rt.now == 400 * sc.dt
+    assert rt.inject(resolved) == pytest.approx(400 * sc.dt, abs=1e-12)
+    # Any other start more than a step in the past is still refused, naming the field.
+    with pytest.raises(FaultError, match="start_time 0.1 s is more than one step"):
+        rt.inject(resolve_request(FaultEvent("roa", "none", start_time=0.1), rt.now, sc.rate,
+                                  sc.n_steps))
+
+
+@pytest.mark.parametrize("start", [10.0, 9.9951, 1e9, 1e308])
+def test_start_after_the_last_step_is_refused_without_overflow(start):
+    # 1e308 once overflowed the bank's step arithmetic and killed the fault node.
+    from gra_contract.scenario import FaultEvent
+    from gra_faults.faults import resolve_request
+
+    sc, rt = _runtime_at(10)
+    with pytest.raises(FaultError, match=r"after the last step of the run \(t = 9.995 s\)"):
+        resolve_request(FaultEvent("roa", "lip", start_time=start), rt.now, sc.rate, sc.n_steps)
+    ok = resolve_request(FaultEvent("roa", "lip", start_time=9.995), rt.now, sc.rate, sc.n_steps)
+    assert rt.inject(ok) == pytest.approx(9.995)
+
+
+def test_random_requests_refused_exactly_by_the_rules_in_process():
+    """The fuzz test's requests and rules, on a fault runtime in this process (fast)."""
+    from hypothesis import HealthCheck, given, settings
+
+    from gra_contract.scenario import FaultEvent
+    from gra_faults.faults import resolve_request
+    from test_fault_fuzz import FIELDS, _wire, expected_step, requests, violations
+
+    sc, rt = _runtime_at(300, duration=20.0)
+    max_deflection = ActuatorParams.from_mapping(sc.actuator).max_deflection
+
+    @settings(max_examples=500, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(requests)
+    def check(req):
+        how, x = req.pop("start")
+        req["start_time"] = {"next": 0.0, "rel": rt.now + x, "abs": x}[how]
+        wire = {**req, "surface": _wire(req["surface"]), "kind": _wire(req["kind"])}
+        bad = violations(wire, rt.now, sc.rate, sc.n_steps, max_deflection)
+        event = FaultEvent(**{f: wire[f] for f in FIELDS})
+        try:
+            effective = rt.inject(resolve_request(event, rt.now, sc.rate, sc.n_steps))
+        except FaultError as exc:
+            assert bad and any(name in str(exc) for name in bad), (wire, bad, str(exc))
+            assert len(str(exc)) < 400
+            return
+        assert not bad, (wire, bad)
+        step = expected_step(wire["start_time"], rt.now, sc.dt)
+        assert effective == pytest.approx(step * sc.dt, abs=1e-9 * sc.dt + 1e-12)
+
+    check()
+
+
+# -- the per-step arithmetic on floats (issue 11) ----------------------------------------------
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1, a) == math.copysign(
+        1, b))
+
+
+def test_scalar_helpers_follow_numpy_to_the_signed_zero():
+    """``gra_design.scalar`` replaces numpy on three values: ties, signed zeros, NaN and inf
+    must come out as numpy's, or the float code would not be the numpy code's bits."""
+    import itertools
+
+    from gra_design.scalar import clip, positive_part, sign
+
+    vals = [-0.0, 0.0, 1.0, -1.0, 0.5, math.nan, math.inf, -math.inf, 1e-300]
+    for x, lo, hi in itertools.product(vals, repeat=3):
+        assert _same(clip(x, lo, hi), float(np.clip(np.array([x]), lo, hi)[0])), (x, lo, hi)
+    for x in vals:
+        assert _same(positive_part(x), float(np.maximum(np.array([x]), 0.0)[0])), x
+        assert _same(sign(x), float(np.sign(np.array([x]))[0])), x
+
+
+def test_bank_step_is_the_numpy_formulas_bit_for_bit():
+    """The float step of the bank equals the array formulas it replaced (servo, fault target,
+    rate-limited follow, Eq. 3 truth) under random commands and every fault kind."""
+    bank = ActuatorBank(P, DT)
+    for surface, kind, extra in (("roa", "lip", {"value": deg(5)}),
+                                 ("ria", "ofc_solid", {"amplitude": deg(2), "frequency": 7.0}),
+                                 ("re", "loe", {"value": 0.5})):
+        bank.schedule(FaultSpec(surface, kind, start_time=0.1, **extra))
+    rng = np.random.default_rng(8)
+    healthy, delta = np.zeros(3), np.zeros(3)
+    step, stop = P.max_rate * DT, P.max_deflection
+    for k in range(400):
+        u = deg(20.0) * rng.standard_normal(3)
+        d, r = bank.step(k, k * DT, u)
+        # Reference: the numpy formulas, with the bank's active faults.
+        healthy = servo_step(healthy, u, P, DT)
+        faults = bank._faults
+        since = [k * DT if s is None else s for s in bank._since]
+        target = np.array([f.target(float(h), k * DT + DT, t0)
+                           for f, h, t0 in zip(faults, healthy, since, strict=True)])
+        moved = delta + np.clip(target - delta, -step, step)
+        new = np.clip(moved, -stop, stop)
+        np.testing.assert_array_equal(d, new)
+        np.testing.assert_array_equal(r, (new - delta) / DT)
+        l_eq = np.array([f.effectiveness for f in faults])
+        codes = np.array([float(f.code) for f in faults])
+        np.testing.assert_array_equal(
+            bank.truth(), np.column_stack([codes, l_eq, new - l_eq * healthy]).ravel())
+        delta = new
+    assert follow_target(np.zeros(2), np.array([1.0, -0.0001]), P, DT).shape == (2,)

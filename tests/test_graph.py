@@ -218,8 +218,10 @@ def test_realtime_mode_at_200hz_completes_and_reports_overruns(tmp_path):
     diag = final_diagnostics(bag)
     # The count the plant reports is the number of steps it really held: replaying each recorded
     # step with the recorded deflection gives the recorded next state exactly, except there.
+    # The last step's hold cannot be seen: the bag has no state after it.
     held = held_steps(bag, load_scenario("normal").dt)
-    assert int(diag["plant"]["overruns"]) == len(held), (diag["plant"], held[:20])
+    overruns = int(diag["plant"]["overruns"])
+    assert len(held) <= overruns <= len(held) + 1, (overruns, held)
     assert len(held) < n, "every step held: the chain never delivered a deflection in time"
     assert "overruns" in out
     assert wall >= 10.0 * 0.95, f"a 10 s realtime run took only {wall:.1f} s"

@@ -25,7 +25,7 @@ from gra_contract.scenario import load_scenario
 from gra_contract.topics import consumed_by, published_by
 from gra_design.bundle import write_models
 from gra_plant.runtime import plant_models
-from gra_ros.env import isolated_env, pick_domain_id
+from gra_ros.env import isolated_env
 from test_analysis_metrics import write_bag
 
 PLAYED = ("/gra/plant/sensors", "/gra/plant/loads")
@@ -67,15 +67,6 @@ class Listener:
     def close(self):
         self._stack.close()
 
-
-@pytest.fixture
-def domain(monkeypatch):
-    lease = pick_domain_id()
-    for key, value in isolated_env(lease).items():
-        if key.startswith(("ROS_", "RMW_")):
-            monkeypatch.setenv(key, value)
-    yield lease
-    lease.release()
 
 
 @pytest.fixture(scope="module")

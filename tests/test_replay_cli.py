@@ -83,7 +83,7 @@ def test_other_unreadable_inputs(tmp_path, capsys, kind):
     code = main(["replay", str(path), "--out", str(tmp_path / "out"), "--no-figures"])
     err = capsys.readouterr().err
     assert code == EXIT_UNREADABLE
-    expected = {"empty": "not an MCAP bag", "missing": "no such file",
+    expected = {"empty": "not an MCAP bag", "missing": "does not exist",
                 "no_gra_topics": "no /gra topics", "zip_not_run": "no gra-sil topics"}[kind]
     assert expected in err and "Traceback" not in err
     assert len([line for line in err.splitlines() if line.strip()]) == 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
@@ -14,8 +15,10 @@ from gra_ros.env import (
     FASTDDS_PROFILES_VAR,
     DomainError,
     DomainLease,
+    claim_domain_id,
     domain_ports,
     isolated_env,
+    lock_holder,
     pick_domain_id,
     validate_domain_id,
 )
@@ -185,3 +188,43 @@ def test_ids_with_bound_rtps_ports_are_skipped(lock_dir):
 def test_bad_ranges_are_refused(low, high, lock_dir):
     with pytest.raises(DomainError):
         pick_domain_id(low, high, lock_dir=lock_dir)
+
+
+def test_an_explicit_id_takes_the_lease_lock_and_records_its_holder(lock_dir):
+    lease = claim_domain_id(205, note="gra-sil run lip/ftc, bag  bags/x.mcap", lock_dir=lock_dir)
+    try:
+        assert isinstance(lease, DomainLease) and int(lease) == 205
+        assert lock_holder(205, lock_dir) == (os.getpid(), "gra-sil run lip/ftc, bag bags/x.mcap")
+        # A free-id search skips it, as it skips any other run's id.
+        with pytest.raises(DomainError, match="no free ROS domain id"):
+            pick_domain_id(205, 205, lock_dir=lock_dir, check_ports=False)
+        # This process holds it already: a claim from here is handed the id (no second lock).
+        assert claim_domain_id(205, lock_dir=lock_dir) is None
+    finally:
+        lease.release()
+
+
+def test_an_explicit_id_held_by_another_process_is_refused_naming_it(lock_dir):
+    code = (
+        "import sys\n"
+        "from gra_ros.env import claim_domain_id, DomainError\n"
+        "try:\n"
+        f"    lease = claim_domain_id(206, lock_dir={str(lock_dir)!r})\n"
+        "except DomainError as exc:\n"
+        "    print(exc)\n"
+        "    sys.exit(3)\n"
+        "print('parent' if lease is None else 'own')\n"
+    )
+    child = [sys.executable, "-c", code]
+    with pick_domain_id(206, 206, lock_dir=lock_dir, check_ports=False, note="a test run"):
+        # Our child: a parent that leased the id for its child hands it down (reproduce, tests).
+        handed = subprocess.run(child, capture_output=True, text=True, timeout=60)
+        # A grandchild is another run: refused, naming the holder.
+        other = subprocess.run([sys.executable, "-c", "import subprocess, sys\n"
+                                f"sys.exit(subprocess.run({child!r}).returncode)"],
+                               capture_output=True, text=True, timeout=60)
+    assert handed.returncode == 0 and handed.stdout.strip() == "parent", handed.stderr
+    assert other.returncode == 3
+    assert f"ROS_DOMAIN_ID=206 is in use by process {os.getpid()} (a test run)" in other.stdout
+    free = subprocess.run(child, capture_output=True, text=True, timeout=60)
+    assert free.returncode == 0 and free.stdout.strip() == "own"

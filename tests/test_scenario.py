@@ -105,3 +105,26 @@ def test_digest_is_content_based():
     b = parse_scenario(dict(BASE), source="<memory>")
     c = parse_scenario({**BASE, "seed": 2})
     assert a.digest() == b.digest() != c.digest()
+
+
+def test_a_fault_that_would_never_act_is_refused_naming_it():
+    late = {"surface": "ria", "kind": "lip", "start_time": 0.9951}
+    with pytest.raises(ScenarioError, match=r"faults\[1\]\.start_time: 0.9951 s \(lip on ria\) "
+                                            r"is not before the end of the run \(last step at "
+                                            r"t = 0.995 s of 1 s\)"):
+        parse_scenario({**BASE, "faults": [{"surface": "roa", "kind": "none"}, late]})
+    ok = parse_scenario({**BASE, "faults": [{**late, "start_time": 0.995}]})
+    with pytest.raises(ScenarioError, match=r"midflight\.yaml: faults\[0\]\.start_time: 3 s"):
+        load_scenario("midflight").with_overrides(duration=3.0)
+    assert ok.with_overrides(rate=400).n_steps == 400
+
+
+def test_names_become_safe_file_stems_and_folders_are_not_missing_files(tmp_path):
+    from gra_contract.scenario import file_stem
+
+    assert parse_scenario({**BASE, "name": "../../x"}).file_stem == "x"
+    assert file_stem("LIP roa 5°/ftc") == "LIP_roa_5__ftc"
+    assert file_stem("...") == "scenario" and len(file_stem("a" * 1000)) == 120
+    (tmp_path / "folder.yaml").mkdir()
+    with pytest.raises(ScenarioError, match=r"folder\.yaml: is a directory, not a scenario"):
+        load_scenario(tmp_path / "folder.yaml")

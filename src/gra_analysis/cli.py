@@ -23,7 +23,8 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
             "Group the runs by scenario, compute the Section 5 metrics, compare the "
             "controllers against the open loop, and write reports, figures, JSON and CSV. "
             "Exit status: 0 all files complete, 1 some bag was truncated (analysed from what "
-            "was recovered), 2 some file could not be read."
+            "was recovered) or repeats steps (two runs shared a ROS domain), 2 some file "
+            "could not be read."
         ),
     )
     p.add_argument("files", nargs="+", metavar="FILE", help=".mcap bags and/or .npz runs")
@@ -48,6 +49,8 @@ def run_replay(args: argparse.Namespace) -> int:
     try:
         options = MetricOptions()
         if args.band is not None:
+            if not (math.isfinite(args.band) and args.band > 0):
+                raise MetricError(f"--band: must be > 0 degrees, got {args.band:g}")
             band = math.radians(args.band)
             options = options.with_changes(theta_band=band, alpha_band=band)
         summary = replay(args.files, args.out, options=options, figures=not args.no_figures)
@@ -65,10 +68,11 @@ def run_replay(args: argparse.Namespace) -> int:
         return EXIT_UNREADABLE
     for _, why in summary.failures:
         print(f"gra-sil replay: error: {why} (left out)", file=sys.stderr)
-    for path, note in summary.truncated:
+    for path, note in (*summary.truncated, *summary.repeated):
         print(f"gra-sil replay: warning: {path}: {note}", file=sys.stderr)
     code = summary.exit_code
-    if code == EXIT_TRUNCATED and args.accept_truncated:
+    # Accepting a cut-off bag is not accepting two runs mixed in one.
+    if code == EXIT_TRUNCATED and args.accept_truncated and not summary.repeated:
         return EXIT_OK
     return code
 

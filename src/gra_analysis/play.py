@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from gra_bag import BagError, BagIndex, index_bag, iter_messages, normalise_type
+from gra_bag.mcap_format import MESSAGE_ENCODING
 from gra_contract.qos import QosSpec
 from gra_contract.topics import NAMESPACE
 
@@ -62,17 +64,22 @@ class PlayOptions:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.rate, int | float) and math.isfinite(self.rate) and self.rate >= 0):
-            raise PlayError(f"rate must be a finite number >= 0 (0: as fast as possible), "
-                            f"got {self.rate!r}")
+            raise PlayError(f"--rate must be a finite number >= 0 (0: as fast as possible), "
+                            f"got {_num(self.rate)}")
         if not (math.isfinite(self.start) and self.start >= 0):
-            raise PlayError(f"start must be a time >= 0 in seconds, got {self.start!r}")
+            raise PlayError(f"--start must be a time >= 0 in seconds, got {_num(self.start)}")
         if isinstance(self.wait_for, bool) or not isinstance(self.wait_for, int) \
                 or self.wait_for < 0:
-            raise PlayError(f"wait_for must be an integer >= 0, got {self.wait_for!r}")
+            raise PlayError(f"--wait-for must be an integer >= 0, got {_num(self.wait_for)}")
         for name in ("wait_timeout", "ack_timeout"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise PlayError(f"{name} must be > 0 s, got {value!r}")
+                raise PlayError(f"--{name.replace('_', '-')} must be > 0 s, got {_num(value)}")
+
+
+def _num(value: object) -> str:
+    """A value for a message: a float with ``:g``, anything else as written."""
+    return f"{value:g}" if isinstance(value, float) else repr(value)
 
 
 @dataclass
@@ -85,6 +92,8 @@ class PlayResult:
     wall_time: float = 0.0
     sim_span: float = 0.0
     truncated: bool = False
+    #: Topics left out because they are not CDR-encoded (topic -> its encoding).
+    skipped: dict[str, str] = field(default_factory=dict)
 
     @property
     def total(self) -> int:
@@ -96,6 +105,8 @@ class PlayResult:
                 f"{self.bag.name} on ROS_DOMAIN_ID={self.domain_id}: {self.sim_span:.3f} s of "
                 f"recorded time in {self.wall_time:.3f} s{speed}")
         note = " (bag truncated: played what was recovered)" if self.truncated else ""
+        if self.skipped:
+            note += f" ({len(self.skipped)} non-CDR topic(s) skipped)"
         return head + note
 
 
@@ -128,7 +139,7 @@ class Pacer:
 
     def __init__(self, rate: float) -> None:
         if not (math.isfinite(rate) and rate >= 0):
-            raise PlayError(f"rate must be a finite number >= 0, got {rate!r}")
+            raise PlayError(f"rate must be a finite number >= 0, got {_num(rate)}")
         self.rate = float(rate)
         self.first_ns: int | None = None
         self.last_ns = 0
@@ -168,6 +179,29 @@ def select_topics(index: BagIndex, topics: Sequence[str]) -> list[str]:
                             f"{', '.join(sorted(index.types))})")
         chosen.append(name)
     return list(dict.fromkeys(chosen))
+
+
+def _cdr_only(index: BagIndex, topics: list[str], chosen: bool
+              ) -> tuple[list[str], dict[str, str]]:
+    """The CDR-encoded ones of ``topics`` and the others with their encoding.
+
+    Payloads go out as recorded, so a JSON (or other) channel cannot be published as a ROS
+    message: a topic asked for by name is refused, one of all topics skipped with a warning.
+
+    Raises
+    ------
+    PlayError
+        If a chosen topic is not CDR-encoded.
+    """
+    other = {t: index.encodings.get(t, MESSAGE_ENCODING) for t in topics}
+    other = {t: enc for t, enc in other.items() if enc != MESSAGE_ENCODING}
+    detail = ", ".join(f"{t} ({enc or 'no encoding'})" for t, enc in other.items())
+    if other and chosen:
+        raise PlayError(f"cannot play {detail}: play republishes CDR payloads only")
+    if other:
+        print(f"gra-sil play: warning: skipping topic(s) not encoded as CDR: {detail}",
+              file=sys.stderr)
+    return [t for t in topics if t not in other], other
 
 
 def _message_class(msgtype: str) -> Any:
@@ -229,13 +263,14 @@ def play(opts: PlayOptions) -> PlayResult:
 
     path = Path(opts.bag)
     index = scan_bag(path)
-    topics = select_topics(index, opts.topics)
+    topics, skipped = _cdr_only(index, select_topics(index, opts.topics), bool(opts.topics))
     if not topics:
         raise PlayError(f"{path.name}: no messages to play")
     classes = {t: _message_class(index.types[t]) for t in topics}
     try:
         with ros_client(opts.domain_id, "gra_player") as ros:
-            result = PlayResult(bag=path, domain_id=ros.domain_id, truncated=index.truncated)
+            result = PlayResult(bag=path, domain_id=ros.domain_id, truncated=index.truncated,
+                                skipped=skipped)
             pubs = {t: ros.node.create_publisher(classes[t], t, _qos(t)) for t in topics}
             if opts.progress:
                 print(f"gra-sil play: {path.name} on ROS_DOMAIN_ID={ros.domain_id}: waiting for "

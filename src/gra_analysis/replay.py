@@ -8,8 +8,9 @@ scenario name, computes their metrics, prints a short table per scenario and wri
     <scenario>/report.md, metrics.json, metrics.csv, <scenario>_<figure>.png
 
 A file that cannot be read is reported in one line and left out; a truncated bag is analysed
-from what was recovered and flagged.  :attr:`ReplaySummary.exit_code` tells scripts which of
-these happened.
+from what was recovered and flagged, and so is a run whose rows repeat steps (two runs that
+shared a ROS domain), whose metrics mix two runs.  :attr:`ReplaySummary.exit_code` tells
+scripts which of these happened.
 """
 
 from __future__ import annotations
@@ -30,8 +31,10 @@ from gra_analysis.report import (
     write_report,
 )
 from gra_analysis.runs import Run, RunError, load_run
+from gra_contract.scenario import file_stem
 
-#: Exit status: everything read completely / some bag was truncated / some file unreadable.
+#: Exit status: everything read completely / some bag was truncated or repeats steps / some
+#: file unreadable.
 EXIT_OK, EXIT_TRUNCATED, EXIT_UNREADABLE = 0, 1, 2
 
 
@@ -56,12 +59,13 @@ class ReplaySummary:
     index: Path | None = None
     failures: list[tuple[Path, str]] = field(default_factory=list)
     truncated: list[tuple[Path, str]] = field(default_factory=list)
+    repeated: list[tuple[Path, str]] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
         if self.failures:
             return EXIT_UNREADABLE
-        return EXIT_TRUNCATED if self.truncated else EXIT_OK
+        return EXIT_TRUNCATED if self.truncated or self.repeated else EXIT_OK
 
 
 def group_by_scenario(runs: Sequence[Run]) -> dict[str, list[Run]]:
@@ -140,7 +144,7 @@ def replay(
     out = Path(out_dir)
     summary = ReplaySummary(out_dir=out)
     runs = _read_runs(paths, summary, echo)
-    notes = [f"`{p.name}`: {why}" for p, why in summary.truncated]
+    notes = [f"`{p.name}`: {why}" for p, why in (*summary.truncated, *summary.repeated)]
     notes += [f"`{p.name}` left out: {why}" for p, why in summary.failures]
     for name, group in group_by_scenario(runs).items():
         try:
@@ -181,11 +185,13 @@ def _read_runs(paths: Sequence[str | Path], summary: ReplaySummary,
             summary.failures.append((path, str(exc)))
             continue
         runs.append(run)
-        note = f"; {run.recovery_note}" if run.truncated else ""
+        note = f"; {run.recovery_note}" if run.recovery_note else ""
         echo(f"read {path.name}: scenario {run.scenario_name}, {run.label}, "
-             f"{len(run.topic('plant/loads'))} steps ({run.source}){note}")
+             f"{len(run.topic('plant/loads'))} rows ({run.source}){note}")
         if run.truncated:
             summary.truncated.append((path, run.recovery_note))
+        elif run.repeated_rows:
+            summary.repeated.append((path, run.step_note))
     if not runs:
         if len(paths) == 1:
             raise ReplayError(summary.failures[0][1], summary.failures)
@@ -228,5 +234,4 @@ def draw_figures(paths: Sequence[str | Path], out_dir: str | Path = "reports"
 
 def _safe(name: str) -> str:
     """A scenario name usable as a directory name."""
-    cleaned = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("._")
-    return cleaned or "scenario"
+    return file_stem(name)

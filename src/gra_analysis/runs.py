@@ -38,6 +38,7 @@ from gra_bag import (
     read_bag,
     scenario_from_metadata,
 )
+from gra_bag.scanner import check_bag_file
 from gra_contract.diagnostics import diagnostic_values
 from gra_contract.topics import (
     CLOCK_TOPIC,
@@ -130,6 +131,9 @@ class Run:
     expected_steps: int | None = None
     empty_topics: tuple[str, ...] = ()
     info: dict[str, str] = field(default_factory=dict)
+    #: Per topic key, rows whose step ``k`` appeared before (two runs on one domain, a replayed
+    #: stream): such a run is not complete even when every chunk was read.
+    repeated_rows: dict[str, int] = field(default_factory=dict)
 
     # -- access --------------------------------------------------------------------------------
     @property
@@ -193,8 +197,23 @@ class Run:
         return node
 
     @property
+    def step_note(self) -> str:
+        """One line on repeated steps: empty when every step appears once per topic."""
+        if not self.repeated_rows:
+            return ""
+        key, extra = max(self.repeated_rows.items(), key=lambda item: item[1])
+        rows = len(self.topics[key]) if key in self.topics else extra
+        return (f"repeated steps: {extra:,} of {rows:,} rows of {key} repeat a step "
+                f"({len(self.repeated_rows)} topic(s) affected); two runs on one ROS domain "
+                f"mix their messages like this")
+
+    @property
     def recovery_note(self) -> str:
-        """One line on completeness: empty for a complete file."""
+        """One line on completeness (truncation, repeated steps): empty for a complete file."""
+        notes = [n for n in (self._truncation_note(), self.step_note) if n]
+        return "; ".join(notes)
+
+    def _truncation_note(self) -> str:
         if not self.truncated:
             return ""
         bits = []
@@ -240,10 +259,14 @@ def load_run(path: str | Path, require: Sequence[str] = REQUIRED_KEYS) -> Run:
         topic, or lacks a required topic.  The message is one line naming the file.
     """
     p = Path(path)
-    if not p.is_file():
-        raise RunError(f"{p}: no such file")
+    try:
+        check_bag_file(p, what="bag or run file")
+    except BagError as exc:
+        raise RunError(str(exc)) from None
     with open(p, "rb") as fh:
         head = fh.read(len(MCAP_MAGIC))
+    if not head:
+        raise RunError(f"{p} is empty (0 bytes): not an MCAP bag nor a gra-sil .npz run")
     if is_mcap(head):
         run = _load_mcap(p)
     elif head.startswith(_ZIP_MAGIC):
@@ -252,6 +275,7 @@ def load_run(path: str | Path, require: Sequence[str] = REQUIRED_KEYS) -> Run:
         raise RunError(
             f"{p}: not an MCAP bag nor a gra-sil .npz run (it starts with {head[:8]!r})"
         )
+    run.repeated_rows = _repeated_rows(run.topics)
     missing = [key for key in require if key not in run.topics]
     if missing:
         empty = [k for k in missing if k in run.empty_topics]
@@ -354,6 +378,18 @@ def _load_npz(path: Path) -> Run:
     )
     run.fault_changes = _fault_changes(run)
     return run
+
+
+def _repeated_rows(topics: Mapping[str, Signal]) -> dict[str, int]:
+    """Per stepped topic (one with a ``k`` column), the rows whose step came before."""
+    out: dict[str, int] = {}
+    for key, sig in topics.items():
+        if "k" not in sig.fields or len(sig) < 2:
+            continue
+        extra = len(sig) - int(np.unique(sig.k).size)
+        if extra:
+            out[key] = extra
+    return out
 
 
 def _guess_controller(path: Path) -> str:

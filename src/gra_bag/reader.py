@@ -299,6 +299,8 @@ class BagIndex:
     counts: dict[str, int]
     first_ns: int | None
     truncated: bool
+    #: Topic -> message encoding of its channel (``cdr`` for ROS 2 bags).
+    encodings: dict[str, str] = field(default_factory=dict)
 
 
 def index_bag(path: str | os.PathLike[str]) -> BagIndex:
@@ -320,7 +322,9 @@ def index_bag(path: str | os.PathLike[str]) -> BagIndex:
             low = int(batch.log_time[sel].min())
             first = low if first is None else min(first, low)
     types = {topic: scanner.msgtype(cid) for cid, (topic, _, _) in scanner.channels.items()}
-    return BagIndex(types, {t: counts.get(t, 0) for t in types}, first, scanner.truncated)
+    encodings = {topic: enc for topic, enc, _ in scanner.channels.values()}
+    return BagIndex(types, {t: counts.get(t, 0) for t in types}, first, scanner.truncated,
+                    encodings)
 
 
 def iter_messages(

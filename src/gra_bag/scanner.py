@@ -91,6 +91,35 @@ def column(block: np.ndarray, start: int, dtype: str) -> np.ndarray:
     return np.ascontiguousarray(block[:, start : start + size]).view(dtype).ravel()
 
 
+def check_bag_file(path: str | os.PathLike[str], what: str = "bag file") -> Path:
+    """``path`` if it names a file, else one line saying what it is.
+
+    A rosbag2 folder (``metadata.yaml`` and the ``.mcap`` beside it) gets the path of the file
+    inside, which is what the readers take.
+
+    Raises
+    ------
+    BagError
+        If the path does not exist, or is a folder (a rosbag2 one or not) or another non-file.
+    """
+    p = Path(path)
+    if p.is_dir():
+        inside = sorted(p.glob("*.mcap"))
+        if inside:
+            more = f" (and {len(inside) - 1} more)" if len(inside) > 1 else ""
+            raise BagError(f"{p} is a rosbag2 folder, not a {what}: pass the bag inside it, "
+                           f"{inside[0]}{more}")
+        if (p / "metadata.yaml").is_file():
+            raise BagError(f"{p} is a rosbag2 folder without an .mcap file (another storage "
+                           f"format, e.g. sqlite3?); gra-sil reads MCAP bags")
+        raise BagError(f"{p} is a folder, not a {what}")
+    if not p.exists():
+        raise BagError(f"{p} does not exist (no such file)")
+    if not p.is_file():
+        raise BagError(f"{p} is not a regular file (a {what} is)")
+    return p
+
+
 class McapScanner:
     """Scan one MCAP file: :meth:`batches` yields its messages, the attributes the rest.
 
@@ -114,13 +143,12 @@ class McapScanner:
     Raises
     ------
     BagError
-        If the file does not exist (here), is empty or is not MCAP (when the scan starts).
+        If the path is no file (here, :func:`check_bag_file`), is empty or is not MCAP (when
+        the scan starts).
     """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise BagError(f"bag {self.path} does not exist or is not a file")
+        self.path = check_bag_file(path)
         self.profile = ""
         self.library = ""
         self.schemas: dict[int, tuple[str, str, str]] = {}
@@ -151,7 +179,7 @@ class McapScanner:
         """The file's messages in file order, one :class:`MessageBatch` at a time."""
         with open(self.path, "rb") as fh:
             if os.fstat(fh.fileno()).st_size == 0:
-                raise BagError(f"{self.path} is not an MCAP file (it is empty)")
+                raise BagError(f"{self.path} is empty (0 bytes): not an MCAP file")
             with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
                 view = memoryview(mapped)
                 try:

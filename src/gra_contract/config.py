@@ -139,7 +139,7 @@ def load(cls: type, mapping: Any, where: str = "", *, error: type[Exception] = C
     """
     if not isinstance(mapping, Mapping):
         raise error(f"{where or '<root>'}: must be a mapping, got "
-                    f"{type(mapping).__name__} {mapping!r}")
+                    f"{type(mapping).__name__} {_quote(mapping)}")
     fields = _fields(cls)
     unknown = [k for k in mapping if k not in fields]
     if unknown:
@@ -219,22 +219,22 @@ def _convert(tp: Any, rule: Rule, value: Any, path: str, error: type[Exception],
         return _mapping(args[1], rule, value, path, error, done)
     if tp is bool:
         if not isinstance(value, bool):
-            raise error(f"{path}: must be true or false, got {value!r}")
+            raise error(f"{path}: must be true or false, got {_quote(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise error(f"{path}: must be a string, got {type(value).__name__} {value!r}")
+            raise error(f"{path}: must be a string, got {type(value).__name__} {_quote(value)}")
         return _choice(rule, value, path, error)
     if tp in (int, float):
         return _number(tp is int or rule.integer, rule, value, path, error, done)
     if isinstance(tp, type) and not isinstance(value, tp):
-        raise error(f"{path}: must be {tp.__name__}, got {type(value).__name__} {value!r}")
+        raise error(f"{path}: must be {tp.__name__}, got {type(value).__name__} {_quote(value)}")
     return value
 
 
 def _choice(rule: Rule, value: Any, path: str, error: type[Exception]) -> Any:
     if rule.choices is not None and value not in rule.choices:
-        raise error(f"{path}: must be one of {list(rule.choices)}, got {value!r}")
+        raise error(f"{path}: must be one of {list(rule.choices)}, got {_quote(value)}")
     return value
 
 
@@ -244,7 +244,7 @@ def _number(integer: bool, rule: Rule, value: Any, path: str, error: type[Except
     kind = "an integer" if integer else "a number"
     if isinstance(value, bool) or not isinstance(value, int | float | str) or (
             isinstance(value, str) and (rule.dim is None or integer)):
-        raise error(f"{path}: must be {kind}, got {type(value).__name__} {value!r}")
+        raise error(f"{path}: must be {kind}, got {type(value).__name__} {_quote(value)}")
     try:
         x = parse_quantity(value, path, dim)
     except UnitError as exc:
@@ -259,9 +259,19 @@ def _number(integer: bool, rule: Rule, value: Any, path: str, error: type[Except
     return int(x) if integer else x
 
 
+#: Longest quoted value in a message; a longer one is cut, with its length said.
+_QUOTE_MAX = 60
+
+
 def _quote(value: Any) -> str:
-    """A value for a message: a string as written, a number with ``:g``."""
-    return f"{value:g}" if isinstance(value, float) else repr(value)
+    """A value for a message: a string as written (cut when long), a number with ``:g``."""
+    if isinstance(value, float):
+        return f"{value:g}"
+    text = repr(value)
+    if len(text) <= _QUOTE_MAX:
+        return text
+    size = f"{len(value)} characters" if isinstance(value, str) else type(value).__name__
+    return f"{text[:_QUOTE_MAX - 5]}... ({size})"
 
 
 def _range_text(rule: Rule) -> str:
@@ -281,9 +291,9 @@ def _sequence(origin: Any, args: tuple[Any, ...], rule: Rule, value: Any, path: 
     if rule.broadcast and fixed and not isinstance(value, list | tuple):
         value = [value] * len(item_types)
     if not isinstance(value, list | tuple):
-        raise error(f"{path}: must be a list, got {type(value).__name__} {value!r}")
+        raise error(f"{path}: must be a list, got {type(value).__name__} {_quote(value)}")
     if fixed and len(value) != len(item_types):
-        raise error(f"{path}: must have {len(item_types)} items, got {len(value)}: {value!r}")
+        raise error(f"{path}: must have {len(item_types)} items, got {len(value)}: {_quote(value)}")
     items = [_convert(item_types[i] if fixed else item_types[0], rule, v, f"{path}[{i}]", error,
                       done) for i, v in enumerate(value)]
     return items if origin is list else tuple(items)
@@ -292,7 +302,7 @@ def _sequence(origin: Any, args: tuple[Any, ...], rule: Rule, value: Any, path: 
 def _mapping(item_type: Any, rule: Rule, value: Any, path: str, error: type[Exception],
              done: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(value, Mapping):
-        raise error(f"{path}: must be a mapping, got {type(value).__name__} {value!r}")
+        raise error(f"{path}: must be a mapping, got {type(value).__name__} {_quote(value)}")
     out: dict[str, Any] = {}
     for key, item in value.items():
         if not isinstance(key, str):

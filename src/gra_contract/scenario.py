@@ -6,7 +6,8 @@ faults to inject (with their simulated start times) and optional off-design plan
 (the paper's E·d model uncertainty).  Numbers are SI; strings with units (``"5deg"``) are accepted
 where the key's dimension allows them (:mod:`gra_contract.units`: a ``start_time`` of ``"5deg"``
 is refused).  The schema is the dataclasses below, read by :func:`gra_contract.config.load`;
-the step grid is bounded: 0 < duration <= 3600 s, 10 Hz <= rate <= 5000 Hz.
+the step grid is bounded: 0 < duration <= 3600 s, 10 Hz <= rate <= 5000 Hz, and every fault
+must take effect before the run ends.
 """
 
 from __future__ import annotations
@@ -105,7 +106,18 @@ class Scenario:
             raise ScenarioError(f"unknown scenario field(s): {sorted(unknown)}")
         new = replace(self, **{k: v for k, v in changes.items() if v is not None})
         _check_timing(new.duration, new.rate)
+        try:
+            _check_fault_times(new.faults, new.duration, new.rate)
+        except ScenarioError as exc:
+            # A shorter --duration can leave a fault of the file beyond the end: name the file.
+            where = f"{self.source}: " if self.source != "<memory>" else ""
+            raise ScenarioError(f"{where}{exc}") from None
         return new
+
+    @property
+    def file_stem(self) -> str:
+        """The name made safe as a file name (:func:`file_stem`)."""
+        return file_stem(self.name)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, written into every bag so a run explains itself."""
@@ -137,6 +149,43 @@ def _check_timing(duration: float, rate: float) -> None:
         raise ScenarioError(
             f"duration: {duration:g} s is not a whole number of steps at {rate:g} Hz"
         )
+
+
+def acts_before_end(start_time: float, rate: float, n_steps: int) -> bool:
+    """Whether a fault starting at ``start_time`` (s) acts within steps ``0 .. n_steps - 1``.
+
+    It acts from the first step ``k`` with ``k / rate >= start_time`` (to 1e-9 step, the rule
+    of ``gra_faults.bank``); compared without rounding, so a huge or infinite time is simply
+    too late.
+    """
+    return start_time * rate - 1e-9 <= n_steps - 1
+
+
+def _check_fault_times(faults: tuple[FaultEvent, ...], duration: float, rate: float) -> None:
+    """Refuse a fault that would take effect only after the last step (it would never act).
+
+    A fault acts from the first step whose time is at or after its start time (the rule of
+    ``gra_faults.bank``), and the steps are ``k / rate`` for ``k < duration * rate``.
+    """
+    n_steps = int(round(duration * rate))
+    for i, f in enumerate(faults):
+        if not acts_before_end(f.start_time, rate, n_steps):
+            raise ScenarioError(
+                f"faults[{i}].start_time: {f.start_time:g} s ({f.kind} on {f.surface}) is not "
+                f"before the end of the run (last step at t = {(n_steps - 1) / rate:g} s of "
+                f"{duration:g} s): the fault would never act"
+            )
+
+
+#: Longest file stem made from a name (file systems allow 255 bytes; room for suffixes).
+_STEM_MAX = 120
+
+
+def file_stem(name: str) -> str:
+    """A scenario name usable as one file or folder name: letters, digits and ``-_.`` kept,
+    anything else (``/`` included) replaced by ``_``, so ``../../x`` cannot leave a folder."""
+    cleaned = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("._")
+    return cleaned[:_STEM_MAX] or "scenario"
 
 
 @dataclass(frozen=True)
@@ -209,6 +258,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         if not f.name.strip():
             raise ScenarioError("name: a non-empty string is required")
         _check_timing(f.duration, f.rate)
+        _check_fault_times(f.faults or (), f.duration, f.rate)
         gust = f.gust or {"kind": "none"}
         if "kind" not in gust:
             raise ScenarioError(f"gust: expected a mapping with a 'kind', got {gust!r}")
@@ -229,13 +279,19 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """A path as given, or a bare name (``lip``) looked up in ``bringup/scenarios``."""
+    """A path as given, or a bare name (``lip``) looked up in ``bringup/scenarios``.
+
+    A path that exists but is no file (a folder, unless a bundled scenario has its name) is
+    returned as given, so that the loader says what it is rather than "no such file".
+    """
     path = Path(name_or_path)
     if path.is_file():
         return path
     candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
     if candidate.is_file():
         return candidate
+    if path.exists():
+        return path
     known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
     raise ScenarioError(f"no scenario file {str(name_or_path)!r} (bundled scenarios: {known})")
 

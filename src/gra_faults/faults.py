@@ -23,14 +23,18 @@ rate clipping of an OFC.  (A 2 deg, 7 Hz solid OFC needs 2 pi 7 2 = 88 deg/s, so
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from gra_contract.config import load
-from gra_contract.scenario import FaultEvent
+from gra_contract.scenario import FaultEvent, acts_before_end
 from gra_contract.topics import FAULT_KINDS
 
 _OFC = ("ofc_liquid", "ofc_solid")
+#: ``start_time`` of a request that means "the next step", whenever it arrives: 0 s, the
+#: field's default (an unset ``start_time``), which at the start of a run is the next step
+#: anyway.  Any other start time more than one step in the past is refused.
+NEXT_STEP = 0.0
 
 
 class FaultError(ValueError):
@@ -155,3 +159,41 @@ class FaultSpec:
         if self.kind == "loe":
             return f"loe l={self.value:.3g}"
         return f"{self.kind} {math.degrees(self.amplitude):.2f} deg at {self.frequency:.3g} Hz"
+
+
+def resolve_request(event: FaultEvent, now: float, rate: float, n_steps: int) -> FaultEvent:
+    """A fault request as it is to be scheduled: checked, in SI, its start time resolved.
+
+    Parameters
+    ----------
+    event : FaultEvent
+        The request as received (fields of ``gra_interfaces/srv/InjectFault``).
+    now : float
+        Time (s) of the next step to be taken.
+    rate : float
+        Step rate (Hz) of the run.
+    n_steps : int
+        Steps of the run (``0 .. n_steps - 1``).
+
+    Returns
+    -------
+    FaultEvent
+        With SI numbers, and ``start_time = now`` for :data:`NEXT_STEP`.
+
+    Raises
+    ------
+    FaultError
+        If :class:`FaultSpec` refuses the fields, or the start time is after the run's last
+        step (the fault would never act).  The limits of the actuators and the start times in
+        the past are checked when it is scheduled (:meth:`gra_faults.bank.ActuatorBank.schedule`).
+    """
+    spec = FaultSpec(surface=event.surface, kind=event.kind, value=event.value,
+                     amplitude=event.amplitude, frequency=event.frequency,
+                     start_time=event.start_time)
+    start = spec.start_time
+    if start == NEXT_STEP:
+        start = float(now)
+    elif not acts_before_end(start, rate, n_steps):
+        raise FaultError(f"start_time {start:g} s is after the last step of the run "
+                         f"(t = {(n_steps - 1) / rate:g} s): the fault would never act")
+    return replace(event, **{**spec.to_dict(), "start_time": start})

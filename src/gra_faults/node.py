@@ -3,6 +3,8 @@
 Step k applies command_k over [t_k, t_k + dt] and publishes the deflections and the fault truth.
 ``/gra/faults/inject`` schedules or clears a fault at a simulated time while the graph runs; every
 request, accepted or refused, is published on ``/gra/faults/events`` so the bag keeps it.
+A ``start_time`` of 0 s (the field's default) means the next step, whenever the request comes
+(:data:`gra_faults.faults.NEXT_STEP`); a start after the run's last step is refused.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from gra_contract.topics import (
     INJECT_SERVICE,
     STATUS_SERVICE,
 )
+from gra_faults.faults import resolve_request
 from gra_faults.runtime import FaultRuntime
 from gra_ros.messages import EVENTS_QOS
 from gra_ros.node import GraNode, run_node, sim_stamp
@@ -49,8 +52,10 @@ class FaultNode(GraNode):
             surface=req.surface, kind=req.kind, value=req.value, amplitude=req.amplitude,
             frequency=req.frequency, start_time=req.start_time,
         )
+        sc = self.scenario
         try:
-            effective = self.runtime.inject(event)
+            request = resolve_request(event, self.runtime.now, sc.rate, sc.n_steps)
+            effective = self.runtime.inject(request)
         except ValueError as exc:  # FaultError and friends: refuse, change nothing
             resp.success, resp.message, resp.effective_time = False, str(exc), math.nan
         else:
@@ -58,7 +63,7 @@ class FaultNode(GraNode):
             resp.message = f"{req.kind} on {req.surface} takes effect at t = {effective:.6g} s"
         key = "accepted" if resp.success else "refused"
         self.extra_status[key] = str(int(self.extra_status[key]) + 1)
-        text = f"inject {req.surface}/{req.kind}: {resp.message}"
+        text = f"inject {_short(req.surface)}/{_short(req.kind)}: {resp.message}"
         # rclpy fixes a call site's severity at its first use: one call site per severity.
         if resp.success:
             self.get_logger().info(text)
@@ -84,6 +89,11 @@ class FaultNode(GraNode):
         return resp
 
 
+def _short(text: str, limit: int = 40) -> str:
+    """A request's string for the log: a long one cut, its length said."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 def _state(d: dict) -> FaultState:
     return FaultState(
         surface=d["surface"], kind=d["kind"], kind_code=FAULT_KINDS[d["kind"]],
@@ -91,8 +101,6 @@ def _state(d: dict) -> FaultState:
         frequency=float(d.get("frequency", 0.0)),
         effective_time=float(d.get("effective_time", 0.0)),
     )
-
-
 
 
 def main(argv: list[str] | None = None) -> int:

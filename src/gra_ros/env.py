@@ -7,7 +7,9 @@ loopback interface, and the Fast DDS middleware named explicitly.
 Domain ids are leased with an exclusive ``flock`` on one file per id under
 :data:`DEFAULT_LOCK_DIR`; the lock lives as long as the open file descriptor, so a crashed run
 frees its id automatically. Ids whose DDS port block already has a bound UDP port are skipped as
-well, which also avoids graphs started by hand outside this module.
+well, which also avoids graphs started by hand outside this module.  An id the user chose
+(``ROS_DOMAIN_ID``, ``--domain``) takes the same lock (:func:`claim_domain_id`), so two runs on
+one explicit id cannot both start; the lock file names its holder (pid, and what it runs).
 
 Limits worth knowing:
 
@@ -164,9 +166,16 @@ class DomainLease(int):
         return int.__repr__(self)
 
 
-def _try_lock(domain_id: int, lock_dir: Path) -> DomainLease | None:
-    path = lock_dir / f"domain-{domain_id:03d}.lock"
-    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+def _lock_path(domain_id: int, lock_dir: Path) -> Path:
+    return lock_dir / f"domain-{domain_id:03d}.lock"
+
+
+def _try_lock(domain_id: int, lock_dir: Path, note: str = "") -> DomainLease | None:
+    path = _lock_path(domain_id, lock_dir)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+    except PermissionError:  # another user's lock file: that id is not ours to use
+        return None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as exc:
@@ -174,10 +183,71 @@ def _try_lock(domain_id: int, lock_dir: Path) -> DomainLease | None:
         if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
             return None
         raise
-    # The pid is only a hint for people inspecting the directory; the lock is the truth.
+    # The holder's pid and what it runs, for the message of a refused claim and for people
+    # inspecting the directory; the lock is the truth.
     os.ftruncate(fd, 0)
-    os.write(fd, f"{os.getpid()}\n".encode())
+    os.write(fd, f"{os.getpid()} {' '.join(note.split())}".rstrip().encode() + b"\n")
     return DomainLease(domain_id, fd, path)
+
+
+def lock_holder(domain_id: int, lock_dir: str | os.PathLike[str] | None = None
+                ) -> tuple[int | None, str]:
+    """``(pid, note)`` written by the last holder of an id's lock (``(None, '')`` if unknown)."""
+    directory = Path(lock_dir) if lock_dir is not None else DEFAULT_LOCK_DIR
+    try:
+        text = _lock_path(validate_domain_id(domain_id), directory).read_text(errors="replace")
+    except OSError:
+        return None, ""
+    pid, _, note = text.strip().partition(" ")
+    return (int(pid) if pid.isdigit() else None), note.strip()
+
+
+def claim_domain_id(
+    domain_id: object, *, note: str = "", lock_dir: str | os.PathLike[str] | None = None,
+) -> DomainLease | None:
+    """Take the lock of an id the user chose, as :func:`pick_domain_id` does for a free one.
+
+    Parameters
+    ----------
+    domain_id : int or str
+        The id, checked by :func:`validate_domain_id`.
+    note : str
+        What the caller runs (e.g. the bag), written into the lock file after its pid.
+    lock_dir : path, optional
+        Directory of the lock files; default :data:`DEFAULT_LOCK_DIR`.
+
+    Returns
+    -------
+    DomainLease or None
+        The lease; ``None`` when this process or its parent already holds the lock (a parent
+        that leased the id for this process, as ``gra-sil reproduce`` and the tests do).
+
+    Raises
+    ------
+    DomainError
+        If the id is invalid, or another process holds it (named by pid and note).
+    """
+    d = validate_domain_id(domain_id)
+    directory = Path(lock_dir) if lock_dir is not None else DEFAULT_LOCK_DIR
+    directory.mkdir(mode=0o777, parents=True, exist_ok=True)
+    lease = _try_lock(d, directory, note)
+    if lease is not None:
+        return lease
+    pid, what = lock_holder(d, directory)
+    if pid is not None and pid in (os.getpid(), os.getppid()):
+        return None
+    holder = f"process {pid}" if pid is not None else "another process"
+    detail = f" ({what})" if what else ""
+    raise DomainError(
+        f"ROS_DOMAIN_ID={d} is in use by {holder}{detail}, which holds "
+        f"{_lock_path(d, directory)}; wait for it to end or choose another id"
+    )
+
+
+def domain_has_participants(domain_id: int) -> bool:
+    """Whether a UDP port of the domain's RTPS block is bound here (some participant is on it)."""
+    ports = _bound_udp_ports()
+    return any(p in ports for p in domain_ports(domain_id))
 
 
 def pick_domain_id(
@@ -186,6 +256,7 @@ def pick_domain_id(
     *,
     lock_dir: str | os.PathLike[str] | None = None,
     check_ports: bool = True,
+    note: str = "",
 ) -> DomainLease:
     """Lease a domain id in ``low..high`` (inclusive) that no other process here is using.
 
@@ -202,6 +273,8 @@ def pick_domain_id(
         process must use the same one.
     check_ports : bool
         Also skip ids whose ports are bound by processes that do not use these locks.
+    note : str
+        What the caller runs, written into the lock file after its pid.
 
     Returns
     -------
@@ -226,7 +299,7 @@ def pick_domain_id(
         candidate = lo + (start + i) % span
         if busy_ports and any(p in busy_ports for p in domain_ports(candidate)):
             continue
-        lease = _try_lock(candidate, directory)
+        lease = _try_lock(candidate, directory, note)
         if lease is not None:
             return lease
     raise DomainError(f"no free ROS domain id in {lo}..{hi} (locks under {directory})")

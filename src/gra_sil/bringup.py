@@ -28,9 +28,18 @@ from gra_contract.scenario import (
     resolve_scenario_path,
 )
 from gra_design.bundle import write_models
-from gra_plant.runtime import plant_models
-from gra_ros.client import ros_client
-from gra_ros.env import DomainLease, isolated_env, pick_domain_id, validate_domain_id
+from gra_faults.runtime import FaultRuntime
+from gra_ros.client import RosClient, ros_client
+from gra_ros.env import (
+    DomainError,
+    DomainLease,
+    claim_domain_id,
+    domain_has_participants,
+    isolated_env,
+    pick_domain_id,
+    validate_domain_id,
+)
+from gra_sil.loop import build_runtimes, checked_models, schedule_faults
 from gra_sil.progress import ProgressLine
 from gra_sil.supervisor import EXIT_GRACE_S, GraphError, GraphPlan, RunReport, Supervisor
 
@@ -67,42 +76,61 @@ class RunOptions:
 
 
 def default_bag_path(scenario: Scenario, controller: str) -> Path:
-    """``bags/<scenario>-<controller>.mcap``."""
-    return BAG_DIR / f"{scenario.name}-{controller}.mcap"
+    """``bags/<scenario>-<controller>.mcap``, the name made safe (it stays in ``bags/``)."""
+    return BAG_DIR / f"{scenario.file_stem}-{controller}.mcap"
 
 
+@Supervisor.guard  # SIGINT/SIGTERM before the supervisor takes over: one line, no traceback
 def run_graph(opts: RunOptions) -> RunReport:
     """Run one scenario through the node graph; see the module docstring.
+
+    Every check comes before any file is touched or process started: the options, the
+    scenario, the bag path, the models (built once, the step rate checked against their
+    modes), the designs when the scenario departs from the tested defaults, and the domain
+    (an explicit id takes the lease lock, :func:`gra_ros.env.claim_domain_id`, and is refused
+    when another gra-sil bringup is live on it).
 
     Raises
     ------
     GraphError
         If a node dies or reports a failure, a scenario fault is refused, or the run times out.
     ScenarioError, DomainError, ValueError
-        For bad input, before anything is started.
+        For bad input, before anything is started or deleted.
     """
     _check_options(opts)
     scenario_path = resolve_scenario_path(opts.scenario).resolve()
     scenario = load_scenario(scenario_path).with_overrides(rate=opts.rate, duration=opts.duration)
     bag = Path(opts.bag) if opts.bag else default_bag_path(scenario, opts.controller)
+    _check_bag_path(bag)
     log_dir = bag.with_suffix(".logs")
-    models = log_dir / "models.npz"
-    commands = {name: _node_command(name, scenario_path, opts, scenario, bag, models)
+    models_file = log_dir / "models.npz"
+    models = checked_models(scenario)
+    if _designs_untried(scenario):
+        build_runtimes(scenario, opts.controller, models)
+    # The fault node would refuse them only once the graph is up.
+    schedule_faults(FaultRuntime(scenario), scenario, (*scenario.faults, *opts.extra_faults))
+    commands = {name: _node_command(name, scenario_path, opts, scenario, bag, models_file)
                 for name in START_ORDER}
-    domain, lease = _choose_domain(opts.domain_id)
+    domain, lease = _choose_domain(opts.domain_id, f"gra-sil run {scenario.name}/"
+                                                   f"{opts.controller}, bag {bag}")
     try:
         plan = GraphPlan(scenario, commands, _child_env(domain), bag, log_dir,
                          faults=(*scenario.faults, *opts.extra_faults), timeout=opts.timeout)
-        bag.parent.mkdir(parents=True, exist_ok=True)
-        if bag.exists():
-            bag.unlink()
-        log_dir.mkdir(parents=True, exist_ok=True)
-        # Built once here rather than in each of the four processes that need them.
-        write_models(models, scenario, *plant_models(scenario))
-        progress = ProgressLine(opts.progress)
-        progress.line(f"gra-sil run: {scenario.name} / {opts.controller}, ROS_DOMAIN_ID={domain}, "
-                      f"bag {bag}")
+        # A leased id had no bound port; on an explicit one, participants mean: listen.
+        explicit = opts.domain_id is not None or _explicit_env_domain()
+        probe = explicit and domain_has_participants(domain)
         with ros_client(domain, "gra_bringup") as ros:
+            if probe:
+                _refuse_live_graph(ros, domain)
+            bag.parent.mkdir(parents=True, exist_ok=True)
+            if bag.exists():
+                bag.unlink()
+            log_dir.mkdir(parents=True, exist_ok=True)
+            # Built once here rather than in each of the four processes that need them.
+            write_models(models_file, scenario, *models)
+            progress = ProgressLine(opts.progress)
+            progress.line(f"gra-sil run: {scenario.name} / {opts.controller}, "
+                          f"ROS_DOMAIN_ID={domain}, bag {bag}")
             return Supervisor(plan, ros, progress).run()
     finally:
         if lease is not None:
@@ -115,20 +143,91 @@ def _check_options(opts: RunOptions) -> None:
     if opts.clock not in CLOCK_MODES:
         raise ValueError(f"clock: must be one of {list(CLOCK_MODES)}, got {opts.clock!r}")
     if opts.speed < 0 or not math.isfinite(opts.speed):
-        raise ValueError(f"speed: must be >= 0 (0 = as fast as possible), got {opts.speed!r}")
+        raise ValueError(f"speed: must be >= 0 (0 = as fast as possible), got {opts.speed:g}")
+    if not opts.timeout > 0:
+        raise ValueError(f"timeout: must be > 0 s, got {opts.timeout:g}")
 
 
-def _choose_domain(domain_id: int | None) -> tuple[int, DomainLease | None]:
+def _check_bag_path(bag: Path) -> None:
+    """Refuse a bag path that names a folder, or whose folder cannot be made or written."""
+    if bag.is_dir():
+        raise ValueError(f"--bag: {str(bag)!r} is a folder; name the .mcap file to write")
+    folder = next((p for p in (bag.parent, *bag.parent.parents) if p.exists()), Path("."))
+    if not folder.is_dir():
+        raise ValueError(f"--bag: {str(folder)!r} is a file, so {str(bag)!r} cannot be made")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"--bag: folder {str(folder)!r} is not writable")
+
+
+def _designs_untried(scenario: Scenario) -> bool:
+    """Whether the scenario changes an input of the observer and controller designs (model,
+    rate, actuator, observer, controller or noise settings) from the defaults every test
+    designs with.  Only then does the bringup design them itself before starting (0.5-1 s),
+    so that a design that fails is refused before any file is touched."""
+    default = Scenario(name=scenario.name)
+    return bool(scenario.plant_matrices or scenario.plant_config or scenario.actuator
+                or scenario.observer or scenario.controller or scenario.rate != default.rate
+                or scenario.noise_std != default.noise_std)
+
+
+def _explicit_env_domain() -> bool:
+    return bool(os.environ.get("ROS_DOMAIN_ID", "").strip().lstrip("0"))
+
+
+def _choose_domain(domain_id: int | None, note: str) -> tuple[int, DomainLease | None]:
     """The run's domain: the option, else the user's ``ROS_DOMAIN_ID``, else a leased free one.
 
-    The lease (``None`` unless one was taken) must be released when the run is over.
+    An explicit id takes its lease lock too (:func:`gra_ros.env.claim_domain_id`); the lease
+    (``None`` when the parent process holds it for this run) must be released when the run
+    is over.
+
+    Raises
+    ------
+    DomainError
+        Naming ``--domain`` or ``ROS_DOMAIN_ID`` when the id is invalid or in use.
     """
     if domain_id is not None:
-        return validate_domain_id(domain_id), None
-    if os.environ.get("ROS_DOMAIN_ID", "").strip().lstrip("0"):
-        return validate_domain_id(os.environ["ROS_DOMAIN_ID"]), None
-    lease = pick_domain_id()
-    return int(lease), lease
+        source, value = "--domain", domain_id
+    elif _explicit_env_domain():
+        source, value = "ROS_DOMAIN_ID", os.environ["ROS_DOMAIN_ID"]
+    else:
+        lease = pick_domain_id(note=note)
+        return int(lease), lease
+    try:
+        domain = validate_domain_id(value)
+    except DomainError as exc:
+        raise DomainError(f"{source}: {exc}") from None
+    return domain, claim_domain_id(domain, note=note)
+
+
+#: How long the bringup listens for another bringup on an explicit domain that has
+#: participants (discovery on localhost answers within a few hundred ms).
+PROBE_S = 1.0
+
+
+def _refuse_live_graph(ros: RosClient, domain: int) -> None:
+    """Refuse a domain on which another gra-sil bringup is live.
+
+    The lease lock already refuses a run started on this machine with the same lock folder;
+    this catches a graph started by other means (another lock folder, another user).  Nodes
+    that merely wait for a run (started on their own) do not count: only a second
+    ``gra_bringup`` node does.
+
+    Raises
+    ------
+    DomainError
+        Naming the domain.
+    """
+    def others() -> int:
+        names = [name for name, _ in ros.node.get_node_names_and_namespaces()]
+        return names.count(ros.node.get_name()) - 1
+
+    if ros.spin_until(lambda: others() > 0, PROBE_S):
+        raise DomainError(
+            f"ROS_DOMAIN_ID={domain} already has a live gra-sil graph (another "
+            f"{ros.node.get_name()} node is on it); wait for that run to end or choose "
+            f"another id"
+        )
 
 
 def _child_env(domain: int) -> dict[str, str]:

@@ -9,10 +9,13 @@ import argparse
 import os
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 from gra_contract.lockstep import CLOCK_MODES
 from gra_contract.scenario import CONTROLLERS
 from gra_contract.topics import INJECTABLE_KINDS, SURFACES
+from gra_contract.version import software_version
 
 
 class CliError(Exception):
@@ -23,6 +26,8 @@ def _cmd_model(args: argparse.Namespace) -> int:
     from gra_plant.builder import build_model, load_aircraft_config
     from gra_plant.summary import summarise
 
+    if args.export:
+        _writable_folder(Path(args.export).parent, "--export", args.export)
     if args.matrices:
         from gra_design.statespace import StateSpaceModel
 
@@ -41,6 +46,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from gra_sil.loop import run
 
     scenario = load_scenario(args.scenario).with_overrides(rate=args.rate, duration=args.duration)
+    out = _simulate_out(args.out, scenario.file_stem, args.controller) if args.out else None
     result = run(scenario, controller=args.controller)
     loads = result.arrays["plant/loads"]
     print(
@@ -49,9 +55,39 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"peak |RBM| {abs(loads[:, 2]).max() / 1e3:.1f} kN*m, peak |RTM| "
         f"{abs(loads[:, 3]).max() / 1e3:.1f} kN*m"
     )
-    if args.out:
-        print(f"wrote {result.save(args.out)}")
+    if out is not None:
+        print(f"wrote {result.save(out)}")
     return 0
+
+
+def _simulate_out(out: str, stem: str, controller: str) -> Path:
+    """The file ``simulate --out`` writes, checked before the run.
+
+    A folder (an existing one, or a name ending in ``/``) gets ``<scenario>-<controller>.npz``;
+    a file name gets ``.npz`` appended when it has another suffix (as ``numpy.savez`` does).
+
+    Raises
+    ------
+    CliError
+        If the folder does not exist or cannot be written.
+    """
+    from gra_sil.loop import npz_path
+
+    path = Path(out)
+    if out.endswith(("/", os.sep)) or path.is_dir():
+        if not path.is_dir():
+            raise CliError(f"--out: folder {out!r} does not exist")
+        path = path / f"{stem}-{controller}.npz"
+    _writable_folder(path.parent, "--out", out)
+    return npz_path(path)
+
+
+def _writable_folder(folder: Path, flag: str, given: str) -> None:
+    """Refuse an output file whose folder is missing or read-only, before any work."""
+    if not folder.is_dir():
+        raise CliError(f"{flag}: folder {str(folder)!r} of {given!r} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise CliError(f"{flag}: folder {str(folder)!r} is not writable")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -132,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="gra-sil",
         description="ROS 2 SIL bench for fault-tolerant control of a flexible aircraft",
     )
+    parser.add_argument("--version", action="version",
+                        version=f"gra-sil {software_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("model", help="build the aeroelastic model, print its summary")
@@ -152,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_replay_parser(sub)
     add_play_parser(sub)
+    from gra_sil.bagcli import add_bag_parser
+
+    add_bag_parser(sub)
 
     p = sub.add_parser("reproduce", help="the paper's Section 5 through the graph, then replay")
     p.add_argument("--cases", default="normal,loe,lip,ofc,midflight")
@@ -184,7 +225,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=600.0, help="give up after this many s")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_run)
+    _add_fault_parser(sub)
+    return parser
 
+
+def _add_fault_parser(sub: Any) -> None:
+    """``fault inject|clear|status``."""
     p = sub.add_parser("fault", help="inject, clear or list faults of a running graph")
     fsub = p.add_subparsers(dest="action", required=True)
     fi = fsub.add_parser("inject", help="inject a fault (values may carry units: 5deg)")
@@ -197,11 +243,11 @@ def build_parser() -> argparse.ArgumentParser:
     fc.add_argument("--surface", required=True, choices=SURFACES)
     fsub.add_parser("status", help="list active and pending faults")
     for q in (fi, fc):
-        q.add_argument("--at", default="0", help="simulated start time, s (default: next step)")
+        q.add_argument("--at", default=None,
+                       help="simulated start time, s (default, or 0: the next step)")
     for q in fsub.choices.values():
         q.add_argument("--domain", type=int, help="ROS_DOMAIN_ID of the graph")
     p.set_defaults(func=_cmd_fault)
-    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -217,11 +263,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         print(f"gra-sil {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, KeyError) as exc:
         # Domain errors (ModelError, ConfigError, FaultError ...) carry a message naming the
         # bad value; show it without a traceback.
         print(f"gra-sil {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"gra-sil {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        # Ctrl-C: one line and the shell's status for SIGINT, not a traceback.
+        print(f"gra-sil {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

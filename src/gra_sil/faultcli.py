@@ -38,10 +38,16 @@ def _call(domain: int, srv_type: Any, name: str, request: Any, timeout: float) -
 
 
 def inject(surface: str, kind: str, value: str = "0", amplitude: str = "0",
-           frequency: str = "0", at: str = "0", domain: int | None = None,
+           frequency: str = "0", at: str | None = None, domain: int | None = None,
            timeout: float = 10.0) -> tuple[bool, str, float]:
-    """Send one InjectFault request; values may carry units (``5deg``). Returns the answer."""
+    """Send one InjectFault request; values may carry units (``5deg``). Returns the answer.
+
+    ``at=None`` (or ``"0"``) sends ``start_time = 0``, which the fault node reads as the next
+    step (:data:`gra_faults.faults.NEXT_STEP`).
+    """
     from gra_interfaces.srv import InjectFault
+
+    from gra_faults.faults import NEXT_STEP
 
     if surface not in SURFACES:
         raise FaultCliError(f"--surface must be one of {list(SURFACES)}, got {surface!r}")
@@ -52,7 +58,7 @@ def inject(surface: str, kind: str, value: str = "0", amplitude: str = "0",
         value=parse_quantity(value, "--value", "fraction" if kind == "loe" else "angle"),
         amplitude=parse_quantity(amplitude, "--amplitude", "angle"),
         frequency=parse_quantity(frequency, "--frequency", "frequency"),
-        start_time=parse_quantity(at, "--at", "time"),
+        start_time=NEXT_STEP if at is None else parse_quantity(at, "--at", "time"),
     )
     resp = _call(_domain(domain), InjectFault, INJECT_SERVICE, req, timeout)
     return resp.success, resp.message, resp.effective_time
