@@ -462,7 +462,7 @@ class FTCController:
         lists = []
         for name, value in (("l_hat", l_hat), ("fa_hat", fa_hat)):
             if not (isinstance(value, np.ndarray) and value.shape == (n_u,)):
-                value = _as_floats(name, value, n_u)
+                value = checked_vector(name, value, n_u, ControllerError, finite=False)
             lists.append(value.tolist())
         l_list, f_list = lists
         if not (math.isfinite(sum(l_list)) and math.isfinite(sum(f_list))):
@@ -532,20 +532,3 @@ class FTCController:
         row = model_row(theta_m, q_m, alpha_m, self._r_list, self._x_c)
         self._u_prev = u
         return np.array(u), row
-
-
-def _as_floats(name: str, value: Any, size: int) -> np.ndarray:
-    """``value`` as a float vector of ``size`` entries (finite or not).
-
-    Raises
-    ------
-    ControllerError
-        If it is not numeric or has another size.
-    """
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ControllerError(f"{name} is not numeric: {exc}") from None
-    if arr.size != size:
-        raise ControllerError(f"{name} must have {size} entries, got {arr.size}")
-    return arr

@@ -24,10 +24,11 @@ def command_limit() -> Any:
     return setting(DEFAULT_U_MAX, dim="angle", gt=0.0)
 
 
-def checked_vector(name: str, value: object, size: int, error: type[DesignError]) -> np.ndarray:
+def checked_vector(name: str, value: object, size: int, error: type[DesignError], *,
+                   finite: bool = True) -> np.ndarray:
     """:func:`gra_design.linear.as_vector`, raising the caller's own ``error``."""
     try:
-        return as_vector(name, value, size)
+        return as_vector(name, value, size, finite=finite)
     except DesignError as exc:
         raise error(str(exc)) from None
 

@@ -17,8 +17,8 @@ class DesignError(ValueError):
     """A design step failed or its inputs are unusable; the message names the quantity."""
 
 
-def as_vector(name: str, value: object, size: int) -> np.ndarray:
-    """Validate a finite 1-D float vector of length ``size``.
+def as_vector(name: str, value: object, size: int, *, finite: bool = True) -> np.ndarray:
+    """Validate a 1-D float vector of length ``size``, finite unless ``finite=False``.
 
     Raises
     ------
@@ -31,7 +31,7 @@ def as_vector(name: str, value: object, size: int) -> np.ndarray:
         raise DesignError(f"{name} is not numeric: {exc}") from None
     if arr.size != size:
         raise DesignError(f"{name} must have {size} entries, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.all(np.isfinite(arr)):
         bad = int(np.argmin(np.isfinite(arr)))
         raise DesignError(f"{name} has a non-finite entry at index {bad}: {arr[bad]}")
     return arr
