@@ -61,6 +61,7 @@ from gra_contract.topics import (
 )
 from gra_design.bundle import load_models
 from gra_design.statespace import StateSpaceModel
+from gra_ros.client import release
 from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, check_fields
 from gra_ros.shm import OrphanCleanup
 
@@ -293,10 +294,15 @@ class GraNode(Node):
         """Say what the start barrier still waits for (at most every 5 s)."""
         self.announcer.log_waiting(what)
 
+    @property
+    def under_way(self) -> bool:
+        """Whether the first input row has come (the run has started for this node)."""
+        return self.sync.next_step > 0 or self.sync.pending > 0
+
     def tick(self) -> None:
         """Called between spins: announce readiness once matched, until the first input
         arrives (see :class:`ReadyAnnouncer`); nodes may extend."""
-        started = self.sync.next_step > 0 or self.sync.pending > 0
+        started = self.under_way
         self.announcer.tick(started, [] if started else self.unmatched())
 
     def keep_alive(self) -> None:
@@ -305,7 +311,7 @@ class GraNode(Node):
 
         Not before: the bringup takes the plant's first report as the sign that the run began.
         """
-        if self.finished or not (self.sync.next_step > 0 or self.sync.pending > 0):
+        if self.finished or not self.under_way:
             return
         if time.monotonic() - self._last_report >= HEARTBEAT_S:
             self.publish_diagnostics()
@@ -407,19 +413,6 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
     finally:
         release(node, executor)
         orphan.clean()
-
-
-def release(node: Node | None, executor: EventsExecutor | None) -> None:
-    """Destroy ``node`` and shut rclpy down, so the DDS participant is gone on return.
-
-    The events executor keeps the participant alive (its files in ``/dev/shm`` locked) until it
-    is shut down itself, so it goes first.
-    """
-    if executor is not None:
-        executor.shutdown()
-    if node is not None:
-        node.destroy_node()
-    rclpy.try_shutdown()
 
 
 # -- how a run ends ---------------------------------------------------------------------------
