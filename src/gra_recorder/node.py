@@ -60,13 +60,13 @@ from gra_contract.topics import (
 )
 from gra_contract.version import software_version
 from gra_design.bundle import load_models
+from gra_ros.client import release
 from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS
 from gra_ros.node import (
     EXIT_DISK_FULL,
     EXIT_SETUP,
     ReadyAnnouncer,
     read_end_notice,
-    release,
 )
 from gra_ros.shm import OrphanCleanup
 

@@ -130,10 +130,23 @@ def ros_client(domain_id: int | None, name: str, *, events: bool = False
         executor.add_node(node)
         yield RosClient(domain, context, node, executor)
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=0.1)
-        if node is not None:
-            node.destroy_node()
         if context is not None:
-            rclpy.try_shutdown(context=context)
+            release(node, executor, context, timeout_s=0.1)
         _restore_env(saved)
+
+
+def release(node: Any, executor: Any, context: Any = None, *,
+            timeout_s: float | None = None) -> None:
+    """Destroy ``node`` and shut its rclpy ``context`` (default: the global one) down, so the
+    DDS participant is gone on return.
+
+    The events executor keeps the participant alive (its files in ``/dev/shm`` locked) until it
+    is shut down itself, so it goes first.
+    """
+    import rclpy
+
+    if executor is not None:
+        executor.shutdown(timeout_sec=timeout_s)
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)
