@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gra_contract.lockstep import ComputeStats, StepSync
+from gra_contract.lockstep import StepSync
 
 
 def row(k, v=0.0):
@@ -50,10 +50,3 @@ def test_unknown_input_and_bad_offset():
         StepSync({"a": 1})
 
 
-def test_compute_stats_percentiles_and_overruns():
-    st = ComputeStats(capacity=10)
-    for i in range(20):
-        st.add(i * 1e-3, budget=0.0155)
-    assert st.count == 20
-    assert st.overruns == 4
-    assert st.percentile(50) == pytest.approx(14.5e-3)

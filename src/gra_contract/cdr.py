@@ -133,6 +133,37 @@ def row_time(payload: bytes | memoryview) -> float:
     return t
 
 
+class RowTimer:
+    """:func:`row_time` for a stream of payloads that mostly share one header (one topic's).
+
+    The first payload's header bytes are kept; a later payload that starts with the same bytes
+    has its time read at the same offset, without walking the labels again (the recorder reads
+    the time of every row it writes).  Any other payload is parsed in full, and its header kept.
+    """
+
+    def __init__(self) -> None:
+        self._prefix = b"\xff"  # no CDR payload starts so (byte 0 is 0): the first call parses
+        self._at = 0
+        self._unpack = struct.Struct("<d").unpack_from
+
+    def __call__(self, payload: bytes) -> float:
+        """The simulated time ``t`` of ``payload``.
+
+        Raises
+        ------
+        CdrError
+            As :func:`row_time`.
+        """
+        if payload.startswith(self._prefix) and len(payload) >= self._at + 8:
+            return self._unpack(payload, self._at)[0]
+        t = row_time(payload)
+        layout = parse_header(payload)
+        self._prefix = bytes(payload[: layout.data_pos])
+        self._at = layout.data_pos + 8
+        self._unpack = struct.Struct(layout.dtype[0] + "d").unpack_from
+        return t
+
+
 class RowCodec:
     """Encode and decode contract vectors of one column layout as CDR bytes.
 

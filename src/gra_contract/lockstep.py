@@ -3,7 +3,7 @@
 A node's step k needs one row from each of its inputs, each at a known offset from k (the
 observer needs sensors_k and command_{k-1}).  :class:`StepSync` buffers rows by step index,
 releases complete steps strictly in order, and counts what the lockstep contract forbids:
-repeated steps and gaps.  :class:`ComputeStats` keeps per-step compute times for diagnostics.
+repeated steps and gaps (the step timing statistics are in :mod:`gra_contract.timing`).
 """
 
 from __future__ import annotations
@@ -104,31 +104,6 @@ class StepSync:
     def pending(self) -> int:
         """Rows buffered but not yet released."""
         return sum(len(r) for r in self._rows.values())
-
-
-class ComputeStats:
-    """Per-step compute times (s) with percentiles for ``/diagnostics``."""
-
-    def __init__(self, capacity: int = 100_000) -> None:
-        self._t = np.empty(capacity)
-        self._n = 0
-        self.overruns = 0
-
-    def add(self, seconds: float, budget: float | None = None) -> None:
-        """Record one step's compute time; count an overrun when it exceeds ``budget``."""
-        self._t[self._n % len(self._t)] = seconds
-        self._n += 1
-        if budget is not None and seconds > budget:
-            self.overruns += 1
-
-    @property
-    def count(self) -> int:
-        return self._n
-
-    def percentile(self, q: float) -> float:
-        """The ``q``-th percentile in seconds (0.0 before the first step)."""
-        n = min(self._n, len(self._t))
-        return float(np.percentile(self._t[:n], q)) if n else 0.0
 
 
 class StepError(RuntimeError):

@@ -4,10 +4,16 @@ Lockstep (default): publish step k's sensors, loads, state, gust and ``/clock``;
 deflection_k arrives; repeat.  ``speed`` > 0 paces lockstep to that multiple of real time.
 Realtime: step on a wall-clock timer at the fixed rate; when deflection_k is late, hold the last
 deflection and count an overrun.
+
+The plant also times the loop as the bench sees it, on ``/diagnostics``: the sensor-to-
+deflection latency (from publishing sensors_k to receiving deflection_k: the whole chain of
+observer, controller and fault node, in both modes) and, in realtime, the step-start jitter
+(how late each timer tick ran against the ideal ``t0 + k dt``) and the timer periods skipped.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -15,6 +21,7 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
+from gra_contract.timing import TimeHistogram
 from gra_contract.topics import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
 from gra_plant.runtime import PlantRuntime
 from gra_ros.messages import DATA_QOS, LATCHED_QOS
@@ -42,6 +49,11 @@ class PlantNode(GraNode):
         self._latest: dict[int, np.ndarray] = {}
         self.extra_status["overruns_held"] = "0"
         self._held_count = 0
+        self.latency = TimeHistogram()
+        self.jitter = TimeHistogram()
+        self._skipped_periods = 0
+        # (step, wall time) of the latest sensors sent, by step modulo the ring's length.
+        self._sent: list[tuple[int, float]] = [(-1, 0.0)] * 256
         if self.clock_mode == "realtime":
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._timer = self.create_timer(self.scenario.dt, self._on_timer, clock=steady)
@@ -68,6 +80,7 @@ class PlantNode(GraNode):
         self._publish_outputs()
         if self.clock_mode == "realtime":
             self._timer.reset()
+            self._wall0 = time.perf_counter()  # the timer's grid starts at its reset
 
     def _publish_outputs(self) -> None:
         rt = self.runtime
@@ -78,14 +91,20 @@ class PlantNode(GraNode):
                 time.sleep(delay)
         if not self.context.ok():  # stopped (SIGTERM/SIGINT) meanwhile: nothing to publish to
             return
-        self.clock_pub.publish(ClockMsg(clock=sim_stamp(t)))
         rows = rt.outputs()
+        # The sensors first: they start the next link of the chain, while this process sends
+        # the rows only the recorder takes.
         self.publish(SENSORS, rows[SENSORS], SENSORS.columns())
+        self._sent[rt.k % len(self._sent)] = (rt.k, time.perf_counter())
+        self.clock_pub.publish(ClockMsg(clock=sim_stamp(t)))
         self.publish(LOADS, rows[LOADS], LOADS.columns())
         self.publish(STATE, rows[STATE], self.state_fields)
         self.publish(GUST, rows[GUST], GUST.columns())
 
     def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
+        sent_step, sent_at = self._sent[step % len(self._sent)]
+        if sent_step == step:
+            self.latency.add(time.perf_counter() - sent_at)
         row = rows[DEFLECTION.key]
         if self.clock_mode == "realtime":
             self._held = np.asarray(row[2:5], dtype=float)
@@ -99,6 +118,7 @@ class PlantNode(GraNode):
         if not self.context.ok():  # the timer fired as a signal shut the node down
             return
         rt = self.runtime
+        self._time_tick(time.perf_counter())
         u = self._latest.pop(rt.k, None)
         if u is None:
             # The chain missed the deadline: hold the last applied deflection.
@@ -113,6 +133,25 @@ class PlantNode(GraNode):
             self.finish()
         else:
             self._publish_outputs()
+
+    def _time_tick(self, now: float) -> None:
+        """Record how late this timer tick runs.  A tick later than a whole period means the
+        timer skipped periods (rcl keeps to its grid): they are counted apart from the held
+        overruns, since no deflection was held for them."""
+        dt = self.scenario.dt
+        late = now - (self._wall0 + (self.runtime.k + 1 + self._skipped_periods) * dt)
+        if late >= dt:
+            missed = math.floor(late / dt)
+            self._skipped_periods += missed
+            late -= missed * dt
+        self.jitter.add(abs(late))
+
+    def status(self) -> dict[str, str]:
+        out = self.latency.summary_ms("latency")
+        if self.clock_mode == "realtime":
+            out.update(self.jitter.summary_ms("jitter"))
+            out["periods_skipped"] = str(self._skipped_periods)
+        return out
 
 
 def main(argv: list[str] | None = None) -> int:

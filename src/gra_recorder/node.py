@@ -23,6 +23,7 @@ In each case the node first drains what is queued, for at most :data:`DRAIN_MAX_
 from __future__ import annotations
 
 import io
+import math
 import signal
 import struct
 import sys
@@ -49,7 +50,7 @@ from gra_bag import (
     scenario_metadata,
 )
 from gra_bag.writer import BagFullError
-from gra_contract.cdr import row_time
+from gra_contract.cdr import RowTimer
 from gra_contract.scenario import load_scenario
 from gra_contract.topics import (
     CLOCK_TOPIC,
@@ -65,7 +66,10 @@ from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS
 from gra_ros.node import (
     EXIT_DISK_FULL,
     EXIT_SETUP,
+    HOUSEKEEPING_S,
     ReadyAnnouncer,
+    declare_realtime,
+    go_realtime,
     read_end_notice,
 )
 from gra_ros.shm import OrphanCleanup
@@ -89,6 +93,7 @@ class RecorderNode(Node):
             self.declare_parameter(name, default)
         for name in ("rate", "duration", "speed"):
             self.declare_parameter(name, 0.0)
+        self.realtime = declare_realtime(self)
         path = self.get_parameter("bag").value
         if not path:
             raise ValueError("parameter bag: a file path is required")
@@ -151,6 +156,8 @@ class RecorderNode(Node):
             self.writer.add_attachment(name, buf.getvalue(), "application/x-npz")
 
     def _subscribe(self, msg_type, type_name: str, topic: str, qos, is_row: bool):
+        row_time = RowTimer()
+
         def callback(raw: bytes) -> None:
             if is_row:
                 self.sim_ns = int(round(row_time(raw) * 1e9))
@@ -207,9 +214,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         node = RecorderNode()
         executor.add_node(node)
-        while rclpy.ok() and not stop and node.end is None and node.full is None:
+        go_realtime(node, node.realtime)
+        checked = -math.inf
+        while not stop and node.end is None and node.full is None:
             executor.spin_once(timeout_sec=0.05)
-            node.tick()
+            now = time.monotonic()
+            if now - checked >= HOUSEKEEPING_S:  # not per message: 11 of them per step
+                checked = now
+                if not rclpy.ok():
+                    break
+                node.tick()
     except ExternalShutdownException:
         pass
     except BagFullError as exc:  # before the file could even be opened with its reserve

@@ -48,8 +48,9 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
 from gra_contract.cdr import CdrError, RowCodec, parse_header
-from gra_contract.lockstep import CLOCK_MODES, ComputeStats, StepSync
+from gra_contract.lockstep import CLOCK_MODES, StepSync
 from gra_contract.scenario import Scenario, load_scenario
+from gra_contract.timing import ComputeStats
 from gra_contract.topics import (
     CONSUMERS,
     DIAGNOSTICS_TOPIC,
@@ -63,6 +64,7 @@ from gra_design.bundle import load_models
 from gra_design.statespace import StateSpaceModel
 from gra_ros.client import release
 from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, check_fields
+from gra_ros.realtime import RealtimeSettings, apply_realtime, parse_cpus, quiet_gc
 from gra_ros.shm import OrphanCleanup
 
 #: Seconds between repeated ready announcements while a node waits for the run to start.
@@ -70,6 +72,11 @@ ANNOUNCE_PERIOD = 0.25
 #: Once the run is under way a node reports on ``/diagnostics`` at least this often (wall
 #: seconds), whether or not a step came: a node silent for much longer is stuck.
 HEARTBEAT_S = 0.5
+
+#: Wall seconds between a node's housekeeping checks (context alive, ready announcements, the
+#: heartbeat) in its spin loop.  Not after every callback: in lockstep a node wakes several times
+#: per step, and ``rclpy.ok()`` with the checks cost more than some of the steps' mathematics.
+HOUSEKEEPING_S = 0.02
 
 #: Exit status of a process that failed during the run (its traceback is in its log).
 EXIT_FAILED = 1
@@ -90,6 +97,36 @@ def param_descriptor(
     if lo is not None and hi is not None:
         desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
     return desc
+
+
+def declare_realtime(node: Node) -> RealtimeSettings:
+    """Declare and read the scheduling parameters every gra-sil process takes.
+
+    ``rt_priority`` (SCHED_FIFO priority, 0: leave the scheduler alone), ``cpus`` (affinity,
+    ``taskset -c`` form, empty: any) and ``lock_memory``; see :mod:`gra_ros.realtime`.
+
+    Raises
+    ------
+    gra_ros.realtime.RealtimeError
+        If a value is out of range (a ``ValueError``: the node exits with a setup error).
+    """
+    node.declare_parameter("rt_priority", 0, ParameterDescriptor(
+        description="SCHED_FIFO priority of every thread (0: normal scheduling)", read_only=True))
+    node.declare_parameter("cpus", "", param_descriptor("CPU affinity, e.g. 0,2-3 (empty: any)"))
+    node.declare_parameter("lock_memory", False, param_descriptor("mlockall the touched pages"))
+    return RealtimeSettings(
+        priority=int(node.get_parameter("rt_priority").value),
+        cpus=parse_cpus(node.get_parameter("cpus").value),
+        lock_memory=bool(node.get_parameter("lock_memory").value),
+    )
+
+
+def go_realtime(node: Node, settings: RealtimeSettings) -> None:
+    """Once the process is built: apply ``settings`` to all its threads (each refusal logged
+    once) and keep the garbage collector off the hot path (:func:`gra_ros.realtime.quiet_gc`)."""
+    for note in apply_realtime(settings):
+        node.get_logger().warning(note)
+    quiet_gc()
 
 
 class ReadyAnnouncer:
@@ -194,6 +231,7 @@ class GraNode(Node):
             "models", "", param_descriptor("the run's models .npz, written by the bringup")
         )
         self.models_file: str = self.get_parameter("models").value
+        self.realtime = declare_realtime(self)
         clock = self.get_parameter("clock").value
         if clock not in CLOCK_MODES:
             raise NodeSetupError(
@@ -328,8 +366,7 @@ class GraNode(Node):
         level = DiagnosticStatus.ERROR if (lost or repeated) else DiagnosticStatus.OK
         values = {
             "step": str(self.steps_done), "final": str(final).lower(),
-            "compute_p50_ms": f"{self.stats.percentile(50) * 1e3:.4f}",
-            "compute_p99_ms": f"{self.stats.percentile(99) * 1e3:.4f}",
+            **self.stats.summary_ms("compute"),
             "overruns": str(self.stats.overruns), "lost_steps": str(lost),
             "repeated_steps": str(repeated), "skipped_steps": str(self.sync.skipped),
             "wall_s": f"{time.perf_counter() - self._wall_start:.3f}",
@@ -398,10 +435,17 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
         node.lock_parameters()
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not node.finished:
+        go_realtime(node, node.realtime)  # after the executor: its threads are set too
+        checked = -math.inf
+        while not node.finished:
             executor.spin_once(timeout_sec=0.05)
-            node.tick()
-            node.keep_alive()
+            now = time.monotonic()
+            if now - checked >= HOUSEKEEPING_S:
+                checked = now
+                if not rclpy.ok():
+                    break
+                node.tick()
+                node.keep_alive()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0

@@ -39,6 +39,7 @@ from gra_ros.env import (
     pick_domain_id,
     validate_domain_id,
 )
+from gra_ros.realtime import RealtimeError, RealtimeSettings, fifo_permitted, parse_cpus
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
 from gra_sil.progress import ProgressLine
 from gra_sil.supervisor import EXIT_GRACE_S, GraphError, GraphPlan, RunReport, Supervisor
@@ -73,6 +74,16 @@ class RunOptions:
     progress: bool = True
     timeout: float = 600.0
     extra_faults: list[FaultEvent] = field(default_factory=list)
+    #: SCHED_FIFO priority of the four nodes (the recorder runs one below them); ``None``:
+    #: :data:`DEFAULT_PRIORITY` where the OS permits it, normal scheduling otherwise; 0: off.
+    rt_priority: int | None = None
+    #: CPUs the nodes and the recorder may run on (``taskset -c`` form); empty: any.
+    cpus: str = ""
+
+
+#: SCHED_FIFO priority of the nodes by default: above every normal process and the IRQ
+#: threads' default of 50 is not needed here; below the kernel's own real-time threads.
+DEFAULT_PRIORITY = 20
 
 
 def default_bag_path(scenario: Scenario, controller: str) -> Path:
@@ -98,6 +109,7 @@ def run_graph(opts: RunOptions) -> RunReport:
         For bad input, before anything is started or deleted.
     """
     _check_options(opts)
+    priority = _choose_priority(opts.rt_priority)
     scenario_path = resolve_scenario_path(opts.scenario).resolve()
     scenario = load_scenario(scenario_path).with_overrides(rate=opts.rate, duration=opts.duration)
     bag = Path(opts.bag) if opts.bag else default_bag_path(scenario, opts.controller)
@@ -109,7 +121,8 @@ def run_graph(opts: RunOptions) -> RunReport:
         build_runtimes(scenario, opts.controller, models)
     # The fault node would refuse them only once the graph is up.
     schedule_faults(FaultRuntime(scenario), scenario, (*scenario.faults, *opts.extra_faults))
-    commands = {name: _node_command(name, scenario_path, opts, scenario, bag, models_file)
+    commands = {name: _node_command(name, scenario_path, opts, scenario, bag, models_file,
+                                    priority)
                 for name in START_ORDER}
     domain, lease = _choose_domain(opts.domain_id, f"gra-sil run {scenario.name}/"
                                                    f"{opts.controller}, bag {bag}")
@@ -146,6 +159,29 @@ def _check_options(opts: RunOptions) -> None:
         raise ValueError(f"speed: must be >= 0 (0 = as fast as possible), got {opts.speed:g}")
     if not opts.timeout > 0:
         raise ValueError(f"timeout: must be > 0 s, got {opts.timeout:g}")
+    if opts.rt_priority is not None:
+        RealtimeSettings(priority=opts.rt_priority)
+    RealtimeSettings(cpus=parse_cpus(opts.cpus))
+
+
+def _choose_priority(asked: int | None) -> int:
+    """The nodes' SCHED_FIFO priority: the one asked for, else :data:`DEFAULT_PRIORITY` where
+    the OS permits it; when it does not, say so once and run at normal priority.
+
+    Raises
+    ------
+    RealtimeError
+        If a priority was asked for explicitly and the OS refuses it.
+    """
+    wanted = DEFAULT_PRIORITY if asked is None else asked
+    refused = fifo_permitted(wanted) if wanted else None
+    if refused is None:
+        return wanted
+    if asked is not None:
+        raise RealtimeError(f"--rt-priority {asked}: {refused}; use --rt-priority 0 to run at "
+                            "normal priority")
+    print(f"gra-sil run: note: {refused}; the nodes run at normal priority", file=sys.stderr)
+    return 0
 
 
 def _check_bag_path(bag: Path) -> None:
@@ -241,13 +277,21 @@ def _child_env(domain: int) -> dict[str, str]:
 
 
 def _node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Scenario,
-                  bag: Path, models: Path) -> list[str]:
-    """The command line of process ``name``, its parameters given as ``--ros-args -p``."""
+                  bag: Path, models: Path, priority: int) -> list[str]:
+    """The command line of process ``name``, its parameters given as ``--ros-args -p``.
+
+    The recorder runs one priority below the nodes: the chain of a step then never waits for
+    it, and it catches up in the gaps (its readers are keep-all, so nothing is lost).
+    """
     params = {
         "scenario": str(scenario_path), "rate": float(scenario.rate),
         "duration": float(scenario.duration), "clock": opts.clock, "speed": float(opts.speed),
         "models": str(models),
+        "rt_priority": max(priority - 1, 1) if priority and name == "recorder" else priority,
+        "lock_memory": priority > 0,
     }
+    if opts.cpus:  # an empty value does not parse as a ROS argument; the default is any CPU
+        params["cpus"] = opts.cpus
     if name == "controller":
         params["mode"] = opts.controller
     if name == "plant":

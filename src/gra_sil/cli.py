@@ -96,7 +96,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     opts = RunOptions(
         scenario=args.scenario, controller=args.controller, clock=args.clock, rate=args.rate,
         duration=args.duration, speed=args.speed, bag=args.bag, domain_id=args.domain,
-        progress=not args.quiet, timeout=args.timeout,
+        progress=not args.quiet, timeout=args.timeout, rt_priority=args.rt_priority,
+        cpus=args.cpus,
     )
     try:
         report = run_graph(opts)
@@ -224,6 +225,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--timeout", type=float, default=600.0, help="give up after this many s")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--rt-priority", type=int, metavar="N",
+                   help="SCHED_FIFO priority of the nodes, 1-90 (default: 20 where the OS "
+                        "permits it; 0: normal scheduling)")
+    p.add_argument("--cpus", default="", metavar="LIST",
+                   help="CPUs the nodes may use, e.g. 2-3 (default: any)")
     p.set_defaults(func=_cmd_run)
     _add_fault_parser(sub)
     return parser

@@ -1,0 +1,119 @@
+"""Real-time process settings: parsing, validation, applying them to every thread, and the
+step loop leaving nothing for the garbage collector (so it may stay off)."""
+
+import gc
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from gra_contract.scenario import load_scenario
+from gra_ros.realtime import (
+    MAX_PRIORITY,
+    RealtimeError,
+    RealtimeSettings,
+    fifo_permitted,
+    format_cpus,
+    parse_cpus,
+)
+from gra_sil import loop
+
+
+def test_parse_cpus_reads_the_taskset_form():
+    assert parse_cpus("") == ()
+    assert parse_cpus("0") == (0,)
+    assert parse_cpus("3, 0-1,1") == (0, 1, 3)
+    assert format_cpus(parse_cpus("0-2")) == "0,1,2"
+    for bad, why in (("a", "'a' is not a CPU number"), ("3-1", "'3-1' is not a range"),
+                     ("-2", "is not a CPU number")):
+        with pytest.raises(RealtimeError, match=why):
+            parse_cpus(bad)
+
+
+def test_settings_refuse_out_of_range_values_naming_them():
+    with pytest.raises(RealtimeError, match=f"from 0 \\(off\\) to {MAX_PRIORITY}, got 95"):
+        RealtimeSettings(priority=95)
+    with pytest.raises(RealtimeError, match="got -1"):
+        RealtimeSettings(priority=-1)
+    missing = max(os.sched_getaffinity(0)) + 1
+    with pytest.raises(RealtimeError, match=f"cpus: \\[{missing}\\] not available"):
+        RealtimeSettings(cpus=(missing,))
+    assert not RealtimeSettings().active
+    assert RealtimeSettings(lock_memory=True).active
+
+
+_CHILD = """
+import json, os, threading, time
+from gra_ros.realtime import RealtimeSettings, apply_realtime
+stop = threading.Event()
+worker = threading.Thread(target=stop.wait)  # a thread that exists before the settings
+worker.start()
+notes = apply_realtime(RealtimeSettings(priority=7, cpus=(0,), lock_memory=True))
+late = threading.Thread(target=stop.wait)  # and one created after: it inherits them
+late.start()
+tids = [int(t) for t in os.listdir("/proc/self/task")]
+out = {"notes": notes, "threads": [
+    [os.sched_getscheduler(t), os.sched_getparam(t).sched_priority, sorted(os.sched_getaffinity(t))]
+    for t in tids]}
+locked = [l for l in open("/proc/self/status") if l.startswith("VmLck")]
+out["locked_kb"] = int(locked[0].split()[1])
+stop.set()
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(fifo_permitted(7) is not None, reason="the OS refuses SCHED_FIFO here")
+def test_apply_sets_every_thread_old_and_new_and_locks_memory():
+    res = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True,
+                         timeout=60, check=True)
+    out = json.loads(res.stdout)
+    assert out["notes"] == []
+    assert len(out["threads"]) == 3
+    for policy, prio, cpus in out["threads"]:
+        assert (policy, prio, cpus) == (os.SCHED_FIFO, 7, [0])
+    assert out["locked_kb"] > 0
+
+
+def test_a_refusal_is_a_note_not_a_failure(monkeypatch):
+    """Where the OS refuses (no CAP_SYS_NICE, RLIMIT_MEMLOCK), each setting says so once."""
+    from gra_ros import realtime
+
+    def refuse(*_args):
+        raise PermissionError(1, "Operation not permitted")
+
+    class Libc:
+        def mlockall(self, _flags):
+            return -1
+
+    monkeypatch.setattr(realtime.os, "sched_setscheduler", refuse)
+    monkeypatch.setattr(realtime.os, "sched_setaffinity", refuse)
+    monkeypatch.setattr(realtime.ctypes, "CDLL", lambda *_a, **_k: Libc())
+    monkeypatch.setattr(realtime.ctypes, "get_errno", lambda: 12)
+    assert fifo_permitted(5) == "SCHED_FIFO priority 5 refused by the OS (Operation not permitted)"
+    notes = realtime.apply_realtime(RealtimeSettings(priority=5, cpus=(0,), lock_memory=True))
+    assert notes == [
+        "SCHED_FIFO priority 5 refused by the OS (Operation not permitted); running without it",
+        "CPU affinity 0 refused by the OS (Operation not permitted); running without it",
+        "locking memory refused by the OS (Cannot allocate memory); running without it",
+    ]
+
+
+def _cycles_after(seconds: float, controller: str) -> int:
+    scenario = load_scenario("lip").with_overrides(duration=seconds)
+    gc.collect()
+    gc.disable()
+    try:
+        loop.run(scenario, controller)
+        return gc.collect()
+    finally:
+        gc.enable()
+
+
+@pytest.mark.parametrize("controller", ["ftc", "sof"])
+def test_the_step_loop_leaves_no_reference_cycles(controller):
+    """The nodes run with the cyclic collector off: a step must leave nothing only it frees.
+    Set-up makes a few cyclic objects; 2,000 steps must add none to what 100 steps leave."""
+    _cycles_after(0.5, controller)  # designs cached, first-use objects made
+    assert _cycles_after(10.0, controller) <= _cycles_after(0.5, controller)
