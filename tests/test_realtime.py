@@ -117,3 +117,30 @@ def test_the_step_loop_leaves_no_reference_cycles(controller):
     Set-up makes a few cyclic objects; 2,000 steps must add none to what 100 steps leave."""
     _cycles_after(0.5, controller)  # designs cached, first-use objects made
     assert _cycles_after(10.0, controller) <= _cycles_after(0.5, controller)
+
+
+_SUPERVISOR = """
+import json, os, subprocess, sys, threading
+from gra_ros.realtime import fifo_thread, normal_scheduling
+seen = {}
+with fifo_thread(9):
+    seen["inside"] = [os.sched_getscheduler(0), os.sched_getparam(0).sched_priority]
+    t = threading.Thread(target=lambda: seen.setdefault("thread", os.sched_getscheduler(0)))
+    t.start(); t.join()
+    seen["child"] = int(subprocess.run(
+        [sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+        capture_output=True, text=True, preexec_fn=normal_scheduling).stdout)
+seen["after"] = os.sched_getscheduler(0)
+print(json.dumps(seen))
+"""
+
+
+@pytest.mark.skipif(fifo_permitted(9) is not None, reason="the OS refuses SCHED_FIFO here")
+def test_fifo_thread_covers_new_threads_is_undone_and_children_can_reset():
+    res = subprocess.run([sys.executable, "-c", _SUPERVISOR], capture_output=True, text=True,
+                         timeout=60, check=True)
+    seen = json.loads(res.stdout)
+    assert seen["inside"] == [os.SCHED_FIFO, 9]
+    assert seen["thread"] == os.SCHED_FIFO
+    assert seen["child"] == os.SCHED_OTHER
+    assert seen["after"] == os.SCHED_OTHER

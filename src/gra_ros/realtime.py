@@ -30,6 +30,8 @@ import ctypes
 import ctypes.util
 import gc
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 #: Highest SCHED_FIFO priority accepted.  The kernel allows 99; the top ones are left to the
@@ -119,6 +121,41 @@ def fifo_permitted(priority: int) -> str | None:
     except OSError as exc:
         return f"SCHED_FIFO priority {priority} refused by the OS ({exc.strerror})"
     return None
+
+
+@contextmanager
+def fifo_thread(priority: int) -> Iterator[None]:
+    """Run the calling thread, and the threads it starts, at SCHED_FIFO ``priority`` inside the
+    block; the former policy comes back after it.
+
+    For the bringup: above its nodes, its watchdog, its DDS threads and its end notice are
+    never starved by a busy graph.  A process spawned meanwhile inherits the policy too: reset
+    it in the child (:func:`normal_scheduling`, before ``exec``) so it starts like any other and
+    takes its own settings once built.  A refusal leaves the thread as it was (``priority`` 0
+    does nothing).
+    """
+    before, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    changed = False
+    if priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            changed = True
+        except OSError:
+            pass
+    try:
+        yield
+    finally:
+        if changed:
+            os.sched_setscheduler(0, before, param)
+
+
+def normal_scheduling() -> None:
+    """Put the calling thread back to the default policy (``SCHED_OTHER``); for a child
+    process about to run ``exec``, whatever its parent runs at."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:  # lowering the policy is always allowed; nothing else to do
+        pass
 
 
 def apply_realtime(settings: RealtimeSettings) -> list[str]:

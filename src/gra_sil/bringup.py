@@ -39,7 +39,13 @@ from gra_ros.env import (
     pick_domain_id,
     validate_domain_id,
 )
-from gra_ros.realtime import RealtimeError, RealtimeSettings, fifo_permitted, parse_cpus
+from gra_ros.realtime import (
+    RealtimeError,
+    RealtimeSettings,
+    fifo_permitted,
+    fifo_thread,
+    parse_cpus,
+)
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
 from gra_sil.progress import ProgressLine
 from gra_sil.supervisor import EXIT_GRACE_S, GraphError, GraphPlan, RunReport, Supervisor
@@ -132,7 +138,9 @@ def run_graph(opts: RunOptions) -> RunReport:
         # A leased id had no bound port; on an explicit one, participants mean: listen.
         explicit = opts.domain_id is not None or _explicit_env_domain()
         probe = explicit and domain_has_participants(domain)
-        with ros_client(domain, "gra_bringup") as ros:
+        # One above the nodes; its DDS threads, started in here, inherit it.
+        with fifo_thread(priority + 1 if priority else 0), \
+                ros_client(domain, "gra_bringup") as ros:
             if probe:
                 _refuse_live_graph(ros, domain)
             bag.parent.mkdir(parents=True, exist_ok=True)

@@ -57,6 +57,7 @@ from gra_contract.topics import DIAGNOSTICS_TOPIC, END_TOPIC, INJECT_SERVICE, NO
 from gra_ros.client import RosClient
 from gra_ros.messages import DIAGNOSTICS_QOS, LATCHED_QOS
 from gra_ros.node import EXIT_DISK_FULL, ReadyAnnouncer, end_notice
+from gra_ros.realtime import normal_scheduling
 from gra_ros.shm import clean_stale_shm, process_start_time
 from gra_sil.endings import (
     EXIT_GRACE_S,
@@ -150,7 +151,7 @@ class NodeProcess:
         self.popen = subprocess.Popen(
             cmd, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL, start_new_session=True,
-            preexec_fn=functools.partial(_die_with_parent, os.getpid()),
+            preexec_fn=functools.partial(_child_setup, os.getpid()),
         )
 
     def poll(self) -> int | None:
@@ -217,11 +218,14 @@ def reap(procs: Iterable[NodeProcess], wait: float) -> None:
         proc.stop(wait=KILL_WAIT_S)
 
 
-def _die_with_parent(parent: int) -> None:
-    """In the child: get SIGTERM when the bringup dies, so no node outlives its run (Linux).
+def _child_setup(parent: int) -> None:
+    """In the child, before ``exec``: normal scheduling whatever the bringup runs at (a node
+    takes its own real-time settings once built), and SIGTERM when the bringup dies, so no
+    node outlives its run (Linux).
 
     If the bringup died before this ran (the signal would never come), stop at once.
     """
+    normal_scheduling()
     try:
         import ctypes
 
