@@ -19,6 +19,8 @@ Usage: ``python benchmarks/bench_graph.py [--short 10] [--long 40] [--cycles 200
 from __future__ import annotations
 
 import argparse
+import json
+import re
 import subprocess
 import sys
 import time
@@ -30,15 +32,17 @@ from table import emit
 HERE = Path(__file__).resolve().parent
 
 
-def ring(cycles: int, count: int = 4) -> tuple[float, float]:
-    """The bare ring's cycles/s and its whole wall time (spawn to exit)."""
+def ring(cycles: int, priority: int, count: int = 4) -> tuple[float, float]:
+    """The bare ring's cycles/s and its whole wall time (spawn to exit), its nodes scheduled
+    as the graph's (SCHED_FIFO ``priority``, 0: normal)."""
     with pick_domain_id() as lease:
         env = isolated_env(int(lease))
         env["OPENBLAS_NUM_THREADS"] = "1"
         start = time.perf_counter()
         procs = [
             subprocess.Popen([sys.executable, str(HERE / "ring_node.py"), str(i), str(count),
-                              str(cycles)], env=env, stdout=subprocess.PIPE, text=True)
+                              str(cycles), "120", str(priority)],
+                             env=env, stdout=subprocess.PIPE, text=True)
             for i in reversed(range(count))
         ]
         head = procs[-1]
@@ -60,6 +64,46 @@ def graph_run(duration: float, controller: str) -> tuple[int, float]:
     return report.scenario.n_steps, report.wall_time
 
 
+_ONE_RUN = """
+import json, sys
+from pathlib import Path
+from gra_sil.bringup import RunOptions, run_graph
+r = run_graph(RunOptions(scenario="lip", progress=False, duration=float(sys.argv[1]),
+                         bag=Path(sys.argv[2])))
+print(json.dumps([r.scenario.n_steps, r.wall_time]))
+"""
+
+
+def two_at_once(duration: float) -> list[float]:
+    """Steps/s of each of two lockstep runs started together (as ``make run`` does)."""
+    procs = [subprocess.Popen([sys.executable, "-c", _ONE_RUN, str(duration),
+                               f"/tmp/gra-sil-bench-pair-{i}.mcap"],
+                              stdout=subprocess.PIPE, text=True) for i in range(2)]
+    rates = []
+    for p in procs:
+        out, _ = p.communicate(timeout=600)
+        n, wall = json.loads(out.strip().splitlines()[-1])
+        rates.append(n / wall)
+    return rates
+
+
+def cli_timeline(duration: float) -> tuple[float, float, float]:
+    """``gra-sil run`` as a user starts it: (wall time in all, seconds from the command to
+    step 0, seconds from the last step to the command's exit), from the plant's log stamps."""
+    bag = Path(f"/tmp/gra-sil-bench-cli-{duration:g}.mcap")
+    start = time.time()
+    subprocess.run([str(Path(sys.executable).with_name("gra-sil")), "run", "lip", "--duration",
+                    str(duration), "--bag", str(bag), "--quiet"], check=True,
+                   stdout=subprocess.DEVNULL)
+    end = time.time()
+    log = (bag.with_suffix(".logs") / "plant.log").read_text()
+    stamps = {what: float(m.group(1)) for what, pattern in
+              (("first", r"\[(\d+\.\d+)\] \[gra_plant\]: all nodes ready"),
+               ("last", r"\[(\d+\.\d+)\] \[gra_plant\]: last step done"))
+              if (m := re.search(pattern, log))}
+    return end - start, stamps["first"] - start, end - stamps["last"]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=20000)
@@ -69,7 +113,9 @@ def main() -> int:
     args = ap.parse_args()
     if not 0 < args.short < args.long:
         ap.error("need 0 < --short < --long")
-    ring_rate, ring_wall = ring(args.cycles)
+    from gra_sil.bringup import _choose_priority
+
+    ring_rate, ring_wall = ring(args.cycles, _choose_priority(None, "lockstep"))
     n_s, w_s = graph_run(args.short, args.controller)
     n_l, w_l = graph_run(args.long, args.controller)
     steady = (n_l - n_s) / (w_l - w_s)
@@ -87,6 +133,22 @@ def main() -> int:
          "bare 4-process ring", ring_rate)
     emit("lockstep graph", "start + stop overhead", overhead, "s", "bare ring's own",
          ring_overhead, higher_is_better=False)
+    wall, to_step0, to_exit = cli_timeline(args.short)
+    print(f"gra-sil run, {args.short:g} s     : wall {wall:.2f} s in all, step 0 after "
+          f"{to_step0:.2f} s, exit {to_exit:.2f} s after the last step")
+    emit("lockstep graph", f"gra-sil run {args.short:g} s, wall in all", wall, "s",
+         "goal", 3.0, higher_is_better=False)
+    emit("lockstep graph", "command to step 0", to_step0, "s", "goal", 1.0,
+         higher_is_better=False)
+    emit("lockstep graph", "last step to exit", to_exit, "s", "goal", 0.5,
+         higher_is_better=False)
+    pair = two_at_once(args.long)
+    solo = n_l / w_l
+    print(f"two runs at once          : {pair[0]:8.0f} and {pair[1]:8.0f} steps/s, alone "
+          f"{solo:.0f}")
+    for i, rate in enumerate(pair):
+        emit("lockstep graph", f"two at once, run {i + 1} ({args.long:g} s)", rate, "steps/s",
+             "one alone", solo)
     return 0
 
 

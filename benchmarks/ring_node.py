@@ -1,10 +1,12 @@
 """One process of the bare rclpy ring used as the graph benchmark's baseline.
 
-``python ring_node.py INDEX COUNT CYCLES [WIDTH]``: node INDEX subscribes to ``/ring/i`` and
-publishes ``/ring/(i+1) mod COUNT``; node 0 injects the first message, counts CYCLES round trips
-and prints the rate.  Same executor (events executor, spin_once loop), QoS (reliable keep-all),
-message type (Float64MultiArray of WIDTH doubles, default 120: the plant state row) and form as
-the gra-sil nodes: each message is taken and forwarded as serialised bytes (``raw=True``).
+``python ring_node.py INDEX COUNT CYCLES [WIDTH [PRIORITY]]``: node INDEX subscribes to
+``/ring/i`` and publishes ``/ring/(i+1) mod COUNT``; node 0 injects the first message, counts
+CYCLES round trips and prints the rate.  Same executor (events executor, spin_once loop), QoS
+(reliable keep-all), message type (Float64MultiArray of WIDTH doubles, default 120: the plant
+state row), form (each message taken and forwarded as serialised bytes, ``raw=True``) and
+scheduling (SCHED_FIFO PRIORITY with locked memory and the collector off, as the gra-sil
+nodes run; default 0: normal scheduling) as the gra-sil nodes.
 """
 
 import sys
@@ -18,11 +20,13 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, String
 
 from gra_ros.messages import DATA_QOS, LATCHED_QOS
+from gra_ros.realtime import RealtimeSettings, apply_realtime, quiet_gc
 
 
 def main() -> int:
     index, count, cycles = (int(a) for a in sys.argv[1:4])
     width = int(sys.argv[4]) if len(sys.argv) > 4 else 120
+    priority = int(sys.argv[5]) if len(sys.argv) > 5 else 0
     rclpy.init()
     node = Node(f"ring_{index}", start_parameter_services=False, enable_rosout=False)
     pub = node.create_publisher(Float64MultiArray, f"/ring/hop_{(index + 1) % count}", DATA_QOS)
@@ -43,6 +47,9 @@ def main() -> int:
                              LATCHED_QOS)
     executor = EventsExecutor()
     executor.add_node(node)
+    if priority:
+        apply_realtime(RealtimeSettings(priority=priority, lock_memory=True))
+    quiet_gc()
     announced, started = 0.0, False
     while rclpy.ok():
         executor.spin_once(timeout_sec=0.01)

@@ -7,7 +7,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
-from gra_contract.cdr import CdrError, RowCodec, parse_header, row_time
+from gra_contract.cdr import CdrError, RowCodec, RowTimer, encode_clock, parse_header, row_time
 from gra_contract.topics import HEADER
 from gra_ros.messages import Packer, unpack
 
@@ -82,3 +82,21 @@ def test_row_time_refuses_short_or_malformed_payloads():
         row_time(serialize_message(Float64MultiArray(data=[1.0])))
     with pytest.raises(CdrError, match="malformed"):
         row_time(b"\x00\x01\x00\x00\x05")
+
+
+@pytest.mark.parametrize("t", [0.0, 1.005, 12.345678901, 3599.999999999])
+def test_clock_bytes_equal_rclpy_serialisation(t):
+    from rosgraph_msgs.msg import Clock
+
+    from gra_ros.node import sim_stamp
+
+    assert encode_clock(t) == serialize_message(Clock(clock=sim_stamp(t)))
+    assert deserialize_message(encode_clock(t), Clock).clock == sim_stamp(t)
+
+
+def test_row_timer_reads_each_layout_and_follows_a_change():
+    a = RowCodec([f"f{i}" for i in range(20)]).encode(np.arange(20.0) + 0.5)
+    b = RowCodec(["k", "t", "x"]).encode([3.0, 2.25, 1.0])
+    timer = RowTimer()
+    assert [timer(a), timer(a), timer(b), timer(a)] == [1.5, 1.5, 2.25, 1.5]
+    assert timer(b) == row_time(b)

@@ -100,6 +100,23 @@ def test_graph_equals_monolithic_loop(section5_bags, case):
             assert_rows_equal(recorded.data, loop.arrays[topic.key], f"{case}/{ctrl} {topic.key}")
 
 
+def test_rate_500_runs_end_to_end_equal_to_the_loop_at_that_rate(tmp_path):
+    """``--rate 500``: every design made on the discrete model at 2 ms, the graph equal to the
+    monolithic loop at the same rate."""
+    sc = load_scenario("lip").with_overrides(rate=500.0, duration=1.0)
+    bag_path = tmp_path / "lip-500.mcap"
+    code, _out, err = run_graph("lip", "ftc", bag_path, "--rate", "500", "--duration", "1")
+    assert code == 0, err[-3000:]
+    bag = read_bag(bag_path)
+    assert_clean_lockstep(bag, sc.n_steps)
+    loop = run_loop(sc, "ftc")
+    for topic in TOPICS:
+        assert_rows_equal(bag.arrays[topic.name].data, loop.arrays[topic.key],
+                          f"500 Hz {topic.key}")
+    t = bag.arrays[STATE.name].column("t")
+    assert np.allclose(np.diff(t), 1 / 500.0)
+
+
 def test_same_seed_gives_identical_bags_and_parallel_runs_stay_apart(section5_bags, tmp_path):
     # Rerun two of the Section 5 cases concurrently: each on its own domain, each identical to
     # its first run, so neither saw the other's messages.
@@ -226,6 +243,14 @@ def test_realtime_mode_at_200hz_completes_and_reports_overruns(tmp_path):
     assert "overruns" in out
     assert wall >= 10.0 * 0.95, f"a 10 s realtime run took only {wall:.1f} s"
     assert math.isfinite(float(diag["plant"]["compute_p99_ms"]))
+    # The loop as the bench sees it: sensor-to-deflection latency, step-start jitter.
+    plant = diag["plant"]
+    for key in ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "jitter_p50_ms",
+                "jitter_p99_ms", "jitter_max_ms"):
+        assert 0 < float(plant[key]) < 1000.0, (key, plant[key])
+    assert float(plant["latency_p50_ms"]) <= float(plant["latency_p99_ms"]) \
+        <= float(plant["latency_max_ms"])
+    assert int(plant["periods_skipped"]) >= 0
 
 
 @pytest.fixture(scope="module")

@@ -64,6 +64,9 @@ _MANOEUVRE_UNITS = {"theta": "rad", "q": "rad/s", "alpha": "rad"}
 _RIGID_STATE_UNITS = {"x_a": "m", "z_a": "m", "theta": "rad", "x_a_dot": "m/s", "z_a_dot": "m/s",
                       "q": "rad/s"}
 _HEALTH_KEYS = ("lost_steps", "repeated_steps", "skipped_steps", "overruns")
+#: Timing figures of a node's final report, as ``/diagnostics`` gives them in ms: recorded here
+#: in s (``diag_<node>_<figure>_<q>``), not summed over the nodes.
+_TIMING_FIGURES = ("latency", "jitter", "compute")
 
 
 class MetricError(ValueError):
@@ -124,11 +127,13 @@ class MetricOptions:
                     raise MetricError(f"fe_lag_steps must be an integer >= 0, got {value!r}")
                 continue
             if not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
-                raise MetricError(f"{f.name} must be a finite number >= 0, got {value!r}")
+                raise MetricError(
+                    f"{f.name} must be a finite number >= 0, got "
+                    f"{format(value, 'g') if isinstance(value, float) else repr(value)}")
         for name in ("max_deflection", "max_rate", "final_window", "late_window"):
             value = getattr(self, name)
             if value is not None and value <= 0:
-                raise MetricError(f"{name} must be > 0, got {value!r}")
+                raise MetricError(f"{name} must be > 0, got {value:g}")
 
     def with_changes(self, **changes: Any) -> MetricOptions:
         return replace(self, **changes)
@@ -171,7 +176,7 @@ def settling_time(t: np.ndarray, x: np.ndarray, band: float, ref: float = 0.0) -
     """
     tt, xx = _pair(t, x)
     if not band > 0:
-        raise MetricError(f"band must be > 0, got {band!r}")
+        raise MetricError(f"band must be > 0, got {band:g}")
     outside = np.flatnonzero(np.abs(xx - ref) > band)
     if outside.size == 0:
         return float(tt[0])
@@ -183,7 +188,7 @@ def settling_time(t: np.ndarray, x: np.ndarray, band: float, ref: float = 0.0) -
 def time_at_limit(x: np.ndarray, limit: float, tol: float, dt: float) -> float:
     """``dt · #{k : |x_k| >= limit - tol}``: how long a signal sits at a limit."""
     if not (limit > 0 and tol >= 0 and dt > 0):
-        raise MetricError(f"need limit > 0, tol >= 0, dt > 0; got {limit!r}, {tol!r}, {dt!r}")
+        raise MetricError(f"need limit > 0, tol >= 0, dt > 0; got {limit:g}, {tol:g}, {dt:g}")
     return float(dt * np.count_nonzero(np.abs(_vector(x, "x")) >= limit - tol))
 
 
@@ -195,7 +200,7 @@ def convergence_time(t: np.ndarray, err: np.ndarray, tol: float, onset: float) -
     """
     tt, ee = _pair(t, err)
     if not tol > 0:
-        raise MetricError(f"tol must be > 0, got {tol!r}")
+        raise MetricError(f"tol must be > 0, got {tol:g}")
     after = tt >= onset - 1e-9
     if not after.any():
         return math.nan
@@ -358,6 +363,14 @@ def _health_metrics(run: Run) -> Metrics:
                 continue
             out[f"diag_{node}_{key}"] = value
             totals[key] += value
+        for figure in _TIMING_FIGURES:
+            for q in ("p50", "p99", "max"):
+                try:
+                    out[f"diag_{node}_{figure}_{q}"] = float(status[f"{figure}_{q}_ms"]) / 1e3
+                except (KeyError, ValueError):
+                    continue
+        if "periods_skipped" in status:
+            out[f"diag_{node}_periods_skipped"] = float(status["periods_skipped"])
     if out:
         out.update({f"diag_{key}": value for key, value in totals.items()})
     return out
@@ -405,8 +418,9 @@ def metric_units(
 
 
 def _unit(name: str, state_units: Mapping[str, str]) -> str:
+    timing = name.startswith("diag_") and name.rsplit("_", 1)[-1] in ("p50", "p99", "max")
     if name in ("dt", "duration") or name.endswith(("_time", "_settle", "_peak_t")) \
-            or name.startswith(("fault_onset_", "fe_l_conv_", "fe_fa_conv_")):
+            or name.startswith(("fault_onset_", "fe_l_conv_", "fe_fa_conv_")) or timing:
         return "s"
     if name.startswith(("rbm_", "rtm_")):
         return "N*m"

@@ -113,10 +113,12 @@ _DISPLAY: dict[str, tuple[str, float]] = {
 
 
 def display(value: float, unit: str) -> tuple[str, str]:
-    """(text, display unit) of an SI value: kN·m, degrees, g, s."""
+    """(text, display unit) of an SI value: kN·m, degrees, g, s (ms below 0.1 s)."""
     shown, scale = _DISPLAY.get(unit, (unit, 1.0))
     if value is None or not math.isfinite(value):
         return "—", shown
+    if unit == "s" and 0 < abs(value) < 0.1:  # latencies and jitter
+        return f"{value * 1e3:.4g}", "ms"
     v = value * scale
     if v != 0 and (abs(v) >= 1e5 or abs(v) < 1e-3):
         return f"{v:.3e}", shown
@@ -155,6 +157,11 @@ def _rows(comp: Comparison) -> list[tuple[str, str]]:
              ("obs_rms_theta", "observer θ error RMS"), ("obs_rms_q", "observer q error RMS")]
     rows += [(f"diag_{k}", f"{k.replace('_', ' ')} (all nodes)")
              for k in ("lost_steps", "repeated_steps", "skipped_steps", "overruns")]
+    rows += [("diag_plant_periods_skipped", "timer periods skipped (plant, realtime)")]
+    rows += [(f"diag_plant_{k}_{q}", f"{what} {q}")
+             for k, what in (("latency", "sensor-to-deflection latency"),
+                             ("jitter", "step-start jitter (realtime)"))
+             for q in ("p50", "p99", "max")]
     return [(k, d) for k, d in rows if k in present]
 
 

@@ -133,6 +133,21 @@ def row_time(payload: bytes | memoryview) -> float:
     return t
 
 
+def split_time(t: float) -> tuple[int, int]:
+    """``(sec, nanosec)`` of a ``builtin_interfaces/Time`` for simulated time ``t >= 0`` s."""
+    sec = int(t)
+    return sec, min(999_999_999, int(round((t - sec) * 1e9)))
+
+
+_CLOCK = struct.Struct("<4siI")
+
+
+def encode_clock(t: float) -> bytes:
+    """The CDR payload of one ``rosgraph_msgs/msg/Clock`` at simulated time ``t`` s (the
+    plant sends it every step: bytes, like the rows, rather than a message object)."""
+    return _CLOCK.pack(_CDR_LE, *split_time(t))
+
+
 class RowTimer:
     """:func:`row_time` for a stream of payloads that mostly share one header (one topic's).
 

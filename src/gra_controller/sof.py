@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from gra_contract.config import load, setting, validate
 from gra_contract.topics import SENSOR_FIELDS
@@ -52,6 +51,14 @@ from gra_design.linear import DesignError, all_finite, spectral_radius
 _STABILITY_TOL = 1e-6  # rad/s
 _ZETA_MIN = 0.02
 DEFAULT_SENSORS: tuple[str, ...] = ("alpha_nose", "q", "n_z", "a_z_wing", "theta_wing")
+
+
+def _lyapunov(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``X`` with ``A X + X A' = Q``; scipy imported on first use (see gra_design.linear)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    return solve_continuous_lyapunov(A, Q)
+
 
 
 class SOFError(DesignError):
@@ -155,8 +162,8 @@ class _Problem:
         if np.max(lam.real + need) >= _STABILITY_TOL:
             return 1e30, np.zeros_like(k_vec)
         As = A - self.eps * np.eye(A.shape[0])
-        Wc = solve_continuous_lyapunov(As, -self.E @ self.E.T)
-        Lo = solve_continuous_lyapunov(As.T, -Cz.T @ Cz)
+        Wc = _lyapunov(As, -self.E @ self.E.T)
+        Lo = _lyapunov(As.T, -Cz.T @ Cz)
         J = float(np.trace(Cz @ Wc @ Cz.T))
         grad = 2.0 * (self.B0.T @ Lo + self.Dzu.T @ Cz) @ Wc @ self.C0.T
         return J, grad.ravel()
@@ -281,7 +288,7 @@ def _problem(dm: DesignModel, p: SOFParams) -> _Problem:
     # Open-loop RMS (discounted, K = 0) of the loads (their cost scales) and of the
     # sensors (the optimiser works on K diag(rms_y) / s_u, entries of order one).
     As0 = A0 - p.discount * np.eye(N)
-    W0 = solve_continuous_lyapunov(As0, -E @ E.T)
+    W0 = _lyapunov(As0, -E @ E.T)
     rms = np.sqrt(np.maximum(np.diag(loads @ W0 @ loads.T), 1e-300))
     rms_y = np.sqrt(np.maximum(np.diag(C0 @ W0 @ C0.T), 1e-300))
     Cz0, Dzu = _cost_rows(p, loads, rms, out_row("theta"), n, nu, wa)

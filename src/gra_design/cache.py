@@ -27,6 +27,7 @@ import dataclasses
 import functools
 import hashlib
 import importlib
+import importlib.metadata
 import json
 import os
 import platform
@@ -37,7 +38,6 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
-import scipy
 
 #: Bump when the file layout below changes.
 FORMAT_VERSION = "gra-design-cache-1"
@@ -113,7 +113,8 @@ def code_fingerprint(modules: tuple[str, ...]) -> str:
         h.update(name.encode())
         if path:
             h.update(Path(path).read_bytes())
-    h.update(f"{FORMAT_VERSION}|{np.__version__}|{scipy.__version__}|"
+    # The installed version, without importing scipy (0.1 s a process that may not need it).
+    h.update(f"{FORMAT_VERSION}|{np.__version__}|{importlib.metadata.version('scipy')}|"
              f"{platform.machine()}".encode())
     return h.hexdigest()
 

@@ -3,6 +3,10 @@
 Small, well-tested building blocks: exact zero-order-hold discretisation, the discrete LQR
 (the sampled form of the Riccati design of Eq. 4), discrete Lyapunov solves, spectral checks
 and continuous-equivalent eigenvalues.  Everything is numpy/scipy only.
+
+``scipy.linalg`` is imported where it is used: it takes about 0.2 s to import, which every
+node process would pay at start-up, while with the design cache warm (:mod:`gra_design.cache`,
+the exponential of :func:`zoh` included) a run never calls it.
 """
 
 from __future__ import annotations
@@ -10,7 +14,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are, solve_discrete_lyapunov
 
 
 class DesignError(ValueError):
@@ -55,21 +58,31 @@ def check_dt(dt: object) -> float:
     except (TypeError, ValueError):
         raise DesignError(f"dt must be a positive number of seconds, got {dt!r}") from None
     if not np.isfinite(value) or value <= 0.0:
-        raise DesignError(f"dt must be a positive finite step in seconds, got {dt!r}")
+        raise DesignError(f"dt must be a positive finite step in seconds, got {value:g}")
     return value
 
 
 def zoh(A: np.ndarray, inputs: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation ``(e^{A dt}, int_0^dt e^{A s} ds B)``.
 
-    Uses the block-matrix exponential of ``[[A, B], [0, 0]] dt`` (Van Loan).
+    Uses the block-matrix exponential of ``[[A, B], [0, 0]] dt`` (Van Loan), computed once per
+    content of ``(A, inputs, dt)`` and kept in the design cache (bit-identical when read back).
     """
-    n, m = A.shape[0], inputs.shape[1]
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = inputs
-    E = expm(M * dt)
-    return E[:n, :n], E[:n, n:]
+    from gra_design.cache import cached
+
+    def compute() -> tuple[np.ndarray, np.ndarray]:
+        from scipy.linalg import expm
+
+        n, m = A.shape[0], inputs.shape[1]
+        M = np.zeros((n + m, n + m))
+        M[:n, :n] = A
+        M[:n, n:] = inputs
+        E = expm(M * dt)
+        return E[:n, :n], E[:n, n:]
+
+    value, _, _ = cached("zoh", (np.asarray(A, dtype=float), np.asarray(inputs, dtype=float),
+                                 float(dt)), compute, list, tuple)
+    return value
 
 
 def dlqr(
@@ -88,6 +101,8 @@ def dlqr(
         If the Riccati equation has no stabilising solution (the message gives scipy's reason)
         or the closed loop is not Schur stable.
     """
+    from scipy.linalg import solve_discrete_are
+
     N = np.zeros((Phi.shape[0], Gam.shape[1])) if N is None else N
     try:
         P = solve_discrete_are(Phi, Gam, Q, R, s=N)
@@ -103,6 +118,8 @@ def dlqr(
 
 def dlyap(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """Solution P of the discrete Lyapunov equation ``A' P A - P + Q = 0`` (symmetrised)."""
+    from scipy.linalg import solve_discrete_lyapunov
+
     P = solve_discrete_lyapunov(A.T, Q)
     return 0.5 * (P + P.T)
 

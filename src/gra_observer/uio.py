@@ -42,7 +42,6 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from gra_contract.config import load, setting, validate
 from gra_contract.topics import SENSOR_FIELDS
@@ -282,6 +281,8 @@ def _kalman(A_t: np.ndarray, C_t: np.ndarray, Bd: np.ndarray, Bgd: np.ndarray,
     Q[n:, n:] += prm.fault_rate**2 * dt * np.eye(nu)
     rho = math.exp(-prm.decay_margin * dt)
     R = np.eye(C_t.shape[0])
+    from scipy.linalg import solve_discrete_are  # imported here: see gra_design.linear
+
     try:
         P = solve_discrete_are(Az.T / rho, Cz.T, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:

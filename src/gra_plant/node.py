@@ -21,11 +21,12 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
+from gra_contract.cdr import encode_clock
 from gra_contract.timing import TimeHistogram
 from gra_contract.topics import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
 from gra_plant.runtime import PlantRuntime
 from gra_ros.messages import DATA_QOS, LATCHED_QOS
-from gra_ros.node import GraNode, run_node, sim_stamp
+from gra_ros.node import GraNode, run_node
 
 
 class PlantNode(GraNode):
@@ -55,6 +56,7 @@ class PlantNode(GraNode):
         # (step, wall time) of the latest sensors sent, by step modulo the ring's length.
         self._sent: list[tuple[int, float]] = [(-1, 0.0)] * 256
         if self.clock_mode == "realtime":
+            self.time_on_step = False  # the step is the timer's work, timed there
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._timer = self.create_timer(self.scenario.dt, self._on_timer, clock=steady)
             self._timer.cancel()
@@ -96,7 +98,7 @@ class PlantNode(GraNode):
         # the rows only the recorder takes.
         self.publish(SENSORS, rows[SENSORS], SENSORS.columns())
         self._sent[rt.k % len(self._sent)] = (rt.k, time.perf_counter())
-        self.clock_pub.publish(ClockMsg(clock=sim_stamp(t)))
+        self.clock_pub.publish(encode_clock(t))
         self.publish(LOADS, rows[LOADS], LOADS.columns())
         self.publish(STATE, rows[STATE], self.state_fields)
         self.publish(GUST, rows[GUST], GUST.columns())
@@ -118,7 +120,8 @@ class PlantNode(GraNode):
         if not self.context.ok():  # the timer fired as a signal shut the node down
             return
         rt = self.runtime
-        self._time_tick(time.perf_counter())
+        start = time.perf_counter()
+        self._time_tick(start)
         u = self._latest.pop(rt.k, None)
         if u is None:
             # The chain missed the deadline: hold the last applied deflection.
@@ -133,6 +136,7 @@ class PlantNode(GraNode):
             self.finish()
         else:
             self._publish_outputs()
+            self.stats.add(time.perf_counter() - start)
 
     def _time_tick(self, now: float) -> None:
         """Record how late this timer tick runs.  A tick later than a whole period means the

@@ -81,6 +81,10 @@ DRAIN_QUIET_S = 0.1
 #: Stopped by a signal alone, the recorder waits this long for the bringup's end notice
 #: (latched: it arrives as soon as the subscription matches), to record the real reason.
 NOTICE_WAIT_S = 0.3
+#: The quiet that ends the drain after a finished run: every node's final report said its data
+#: were acknowledged by this recorder's readers before the end notice was sent, so all that is
+#: left is the executor's queue, which one spin empties.
+FINISHED_QUIET_S = 0.02
 #: The drain never takes longer than this, even while messages keep coming.
 DRAIN_MAX_S = 0.5
 
@@ -264,17 +268,18 @@ def _end_record(node: RecorderNode, stop: list[int], orphan: OrphanCleanup) -> d
 def _drain(node: RecorderNode, executor: EventsExecutor, expect_notice: bool = True) -> None:
     """Take what is still queued after the stop (the context may be shut down already).
 
-    The drain ends after :data:`DRAIN_QUIET_S` without a message, once the end notice is in
-    (or :data:`NOTICE_WAIT_S` has passed without one, unless none is expected: the bringup is
-    gone), and at the latest after :data:`DRAIN_MAX_S`; on a full disk there is nothing to
-    drain to.
+    The drain ends after :data:`DRAIN_QUIET_S` without a message (:data:`FINISHED_QUIET_S`
+    after a finished run), once the end notice is in (or :data:`NOTICE_WAIT_S` has passed
+    without one, unless none is expected: the bringup is gone), and at the latest after
+    :data:`DRAIN_MAX_S`; on a full disk there is nothing to drain to.
     """
     if not node.context.ok() or node.full is not None:
         return
     start = quiet_since = time.monotonic()
     while (now := time.monotonic()) - start < DRAIN_MAX_S:
         noticed = node.end is not None or not expect_notice or now - start >= NOTICE_WAIT_S
-        if noticed and now - quiet_since >= DRAIN_QUIET_S:
+        finished = node.end is not None and node.end.get("reason") == "finished"
+        if noticed and now - quiet_since >= (FINISHED_QUIET_S if finished else DRAIN_QUIET_S):
             return
         before = node.count
         executor.spin_once(timeout_sec=0.02)

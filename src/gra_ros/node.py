@@ -47,7 +47,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
-from gra_contract.cdr import CdrError, RowCodec, parse_header
+from gra_contract.cdr import CdrError, RowCodec, parse_header, split_time
 from gra_contract.lockstep import CLOCK_MODES, StepSync
 from gra_contract.scenario import Scenario, load_scenario
 from gra_contract.timing import ComputeStats
@@ -190,6 +190,9 @@ class GraNode(Node):
         #: Simulated time of the latest step computed (stamps diagnostics and events).
         self.sim_time = 0.0
         self.extra_status: dict[str, str] = {}
+        #: Whether ``on_step`` is what the compute statistics time (the plant's realtime steps
+        #: run on its timer instead, which times itself).
+        self.time_on_step = True
         self._wall_start = time.perf_counter()
         self._last_report = -math.inf
         self.pubs: dict[Topic, rclpy.publisher.Publisher] = {
@@ -287,7 +290,8 @@ class GraNode(Node):
                     if not self.context.ok():  # a signal stopped the run mid-step
                         return
                     raise
-                self.stats.add(time.perf_counter() - start, budget=self.scenario.dt)
+                if self.time_on_step:
+                    self.stats.add(time.perf_counter() - start, budget=self.scenario.dt)
                 self.steps_done += 1
                 if self.steps_done % max(1, int(round(self.scenario.rate))) == 0:
                     self.publish_diagnostics()
@@ -394,6 +398,7 @@ class GraNode(Node):
         """
         if self.finished:
             return
+        self.get_logger().info(f"last step done ({self.steps_done} steps): finishing")
         self.extra_status["finishing"] = "true"
         self.publish_diagnostics()
         timeout = rclpy.duration.Duration(seconds=5.0)
@@ -406,8 +411,8 @@ class GraNode(Node):
 
 def sim_stamp(t: float) -> Time:
     """A ``builtin_interfaces/Time`` for simulated time ``t`` s (t >= 0)."""
-    sec = int(t)
-    return Time(sec=sec, nanosec=min(999_999_999, int(round((t - sec) * 1e9))))
+    sec, nanosec = split_time(t)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> int:
