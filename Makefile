@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test test-fast bench lint clean
+.PHONY: setup run test test-fast bench bench-stress lint clean
 
 setup: $(STAMP)
 
@@ -37,6 +37,9 @@ test-fast: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+bench-stress: $(STAMP)
+	$(PY) benchmarks/run_all.py endings -- --runs 300
 
 lint: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks bringup

@@ -20,6 +20,8 @@ from pathlib import Path
 from table import Row, format_table, parse_rows
 
 HERE = Path(__file__).resolve().parent
+#: Benchmarks left out of a plain ``run_all.py`` (``make bench``): run them by name.
+ON_DEMAND = ("bench_endings",)
 RESULTS = HERE / "results"
 
 
@@ -42,6 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     benches = sorted(HERE.glob("bench_*.py"))
     if only:
         benches = [b for b in benches if any(name in b.stem for name in only)]
+    else:  # the long stress runs only when named (``make bench-stress``)
+        benches = [b for b in benches if b.stem not in ON_DEMAND]
     if not benches:
         print("no benchmarks found", file=sys.stderr)
         return 1

@@ -9,9 +9,11 @@ an existing bag given to ``--bag`` must still be there afterwards.
 from __future__ import annotations
 
 import math
+import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,6 +162,15 @@ def test_model_the_controllers_cannot_be_designed_on(capsys, tmp_path, scenario_
     assert "Riccati" in line
 
 
+def test_model_file_that_is_a_folder_or_no_model_at_all(capsys, tmp_path):
+    (tmp_path / "m.npz").mkdir()
+    refused(capsys, ["model", "--matrices", tmp_path / "m.npz"],
+            "m.npz: is a folder, not a model file (.npz or .mat)")
+    (tmp_path / "t.npz").write_text("A = [1 2; 3 4]\n")
+    refused(capsys, ["model", "--matrices", tmp_path / "t.npz"],
+            "t.npz: not a readable .npz model file: it is not a zip archive")
+
+
 # -- bags given to replay and play ---------------------------------------------------------------
 @pytest.fixture(scope="module")
 def good_bag(tmp_path_factory):
@@ -294,6 +305,22 @@ def test_checked_flags(capsys, tmp_path, old_bag, monkeypatch):
             "--export: folder ", "missing' of ")
 
 
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--jobs", "0"], "--jobs: must be >= 1, got 0"),
+    (["--cases", "normal,nosuch"], "no scenario file 'nosuch'"),
+    (["--controllers", "ftc,pid"], "--controllers: unknown ['pid']"),
+], ids=["jobs", "cases", "controllers"])
+def test_reproduce_refuses_a_bad_flag_before_its_header(capsys, tmp_path, argv, needle):
+    bags = tmp_path / "bags"
+    assert main(["reproduce", *argv, "--bags", str(bags), "--out", str(tmp_path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "", "the header came before the refusal"
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gra-sil reproduce: error: "), captured.err
+    assert needle in lines[0], lines[0]
+    assert not bags.exists(), "a refused reproduce made its bag folder"
+
+
 def test_simulate_out_folder_gets_a_named_file(capsys, tmp_path):
     assert main(["simulate", "normal", "--duration", "0.05", "--controller", "ol",
                  "--out", f"{tmp_path}/"]) == 0
@@ -319,6 +346,40 @@ def test_ctrl_c_in_a_command_is_one_line_and_status_130(capsys, monkeypatch):
 
     monkeypatch.setattr("gra_sil.loop.run", interrupted)
     refused(capsys, ["simulate", "normal"], "gra-sil simulate: interrupted", code=130)
+
+
+def _mapped(pid: int, library: str) -> bool:
+    try:
+        return library in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("after_ms", [0, 10, 25, 50, 80])
+def test_ctrl_c_while_gra_sil_imports_is_one_line_and_status_130(tmp_path, after_ms):
+    """Ctrl-C in the first tenths of a second of ``gra-sil run``, while it imports.
+
+    The signal goes ``after_ms`` after the process has loaded numpy's extension (the first
+    import of the command line, about 0.05-0.1 s after the start), rather than at a fixed
+    time: under load a fixed 0.05 s can still fall in the interpreter's own start-up (``site``
+    and the ROS wheels' ``.pth`` file), before any code of gra-sil runs.  The bringup takes
+    SIGINT over only after some 0.3 s of imports; until then the entry point answers.
+    """
+    script = Path(sys.executable).with_name("gra-sil")  # the console script, as a user runs it
+    bag = tmp_path / "r.mcap"
+    proc = subprocess.Popen([str(script), "run", "normal", "--duration", "0.5", "--quiet",
+                             "--bag", str(bag)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 30
+    while not _mapped(proc.pid, "_multiarray_umath") and proc.poll() is None:
+        assert time.monotonic() < deadline, "gra-sil never loaded numpy"
+        time.sleep(0.001)
+    time.sleep(after_ms / 1e3)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert "Traceback" not in err and proc.returncode == 130, (proc.returncode, err[-3000:])
+    assert err.strip() == "gra-sil run: interrupted" and out == "", err
+    assert not bag.with_suffix(".logs").exists(), "the run had started: signal sent too late"
 
 
 # -- a domain in use -----------------------------------------------------------------------------

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from gra_contract.lockstep import StepSync
+from gra_contract.lockstep import StepError, StepSync, check_step
+from gra_contract.topics import SENSORS
 
 
 def row(k, v=0.0):
@@ -50,3 +51,10 @@ def test_unknown_input_and_bad_offset():
         StepSync({"a": 1})
 
 
+
+
+def test_wrong_step_names_the_row_step_as_a_plain_number():
+    # A row's step is a numpy float: quoted with :g, not as ``np.float64(4.5)``.
+    with pytest.raises(StepError) as err:
+        check_step(SENSORS, np.array([4.5, 0.0225, 0.0]), 4)
+    assert str(err.value) == f"{SENSORS.name}: expected step 4, got 4.5"

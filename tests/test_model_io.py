@@ -74,6 +74,10 @@ def test_discretise_rejects_bad_steps():
     for dt in (0.0, -1.0, np.nan):
         with pytest.raises(ValueError, match="dt"):
             model().discretise(dt)
+    # A computed step is quoted with :g, not with its 17 significant digits.
+    with pytest.raises(ValueError) as err:
+        model().discretise(-(0.1 + 0.2))
+    assert str(err.value).endswith("got -0.3"), str(err.value)
 
 
 # -- round trips --------------------------------------------------------------------------------
@@ -180,6 +184,50 @@ def test_unsupported_suffix_and_missing_file(tmp_path):
         StateSpaceModel.load(path)
     with pytest.raises(ModelError, match="no such model file"):
         StateSpaceModel.load(tmp_path / "absent.npz")
+
+
+def _zip_cut_short(path):
+    model().save(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _single_npy(path):
+    with path.open("wb") as fh:
+        np.save(fh, np.eye(3))
+
+
+GARBLED = [
+    ("folder.npz", lambda p: p.mkdir(), "folder.npz: is a folder, not a model file"),
+    ("plain", lambda p: p.mkdir(), "plain: is a folder, not a model file"),
+    ("empty.npz", lambda p: p.write_bytes(b""), "empty.npz: not a readable .npz model file: "
+     "the file is empty (0 bytes)"),
+    ("binary.npz", lambda p: p.write_bytes(b"\x00\x01\xff binary" * 8),
+     "binary.npz: not a readable .npz model file: it is not a zip archive, as .npz files are "
+     "(it starts with b'\\x00\\x01\\xff binary"),
+    ("text.npz", lambda p: p.write_text("A = [1 2; 3 4]\n"),
+     "text.npz: not a readable .npz model file: it is not a zip archive, as .npz files are "
+     "(it starts with b'A = [1 2; 3 4]"),
+    ("one.npz", _single_npy, "one.npz: not a readable .npz model file: it holds a single .npy "
+     "array, not the named matrices"),
+    ("cut.npz", _zip_cut_short, "cut.npz: not a readable .npz model file: the zip archive is "
+     "damaged or cut short"),
+    ("empty.mat", lambda p: p.write_bytes(b""), "empty.mat: not a readable MATLAB .mat file: "
+     "the file is empty (0 bytes)"),
+    ("binary.mat", lambda p: p.write_bytes(b"\x00\x01 not matlab" * 8),
+     "binary.mat: not a readable MATLAB .mat file: "),
+]
+
+
+@pytest.mark.parametrize(("name", "make", "needle"), GARBLED, ids=[g[0] for g in GARBLED])
+def test_folder_or_garbled_file_is_named_with_what_is_wrong(tmp_path, name, make, needle):
+    path = tmp_path / name
+    make(path)
+    with pytest.raises(ModelError) as err:
+        StateSpaceModel.load(path)
+    message = str(err.value)
+    assert message.startswith(str(path) + ": ") and needle in message, message
+    assert "no such model file" not in message and "pickle" not in message, message
 
 
 def test_direct_construction_validates_too():

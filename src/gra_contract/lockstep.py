@@ -114,4 +114,4 @@ def check_step(topic: Topic, row: np.ndarray, expected_k: int) -> None:
     """Raise :class:`StepError` unless ``row`` is for step ``expected_k``."""
     k = int(row[0])
     if k != expected_k or row[0] != k:
-        raise StepError(f"{topic.name}: expected step {expected_k}, got {row[0]!r}")
+        raise StepError(f"{topic.name}: expected step {expected_k}, got {row[0]:g}")

@@ -121,7 +121,8 @@ def parse_quantity(value: float | int | str, what: str, dim: str | None) -> floa
     else:
         number = float(value)
     if not math.isfinite(number):
-        raise UnitError(f"{what}: must be finite, got {value!r}")
+        raise UnitError(f"{what}: must be finite, got "
+                        f"{format(value, 'g') if isinstance(value, float) else repr(value)}")
     return number
 
 

@@ -306,7 +306,7 @@ class ReferenceModel:
             If ``w_hat`` or ``r`` is not finite or ``r`` has the wrong size.
         """
         if not math.isfinite(w_hat):
-            raise ReferenceError(f"w_hat must be finite, got {w_hat!r}")
+            raise ReferenceError(f"w_hat must be finite, got {w_hat:g}")
         self.set_command(checked_vector("r", r, self.designed.dm.n_c, ReferenceError))
         self.advance(w_hat)
         return self.x_m.copy()

@@ -182,5 +182,5 @@ def _step(dt: float) -> float:
     except (TypeError, ValueError):
         raise ActuatorError(f"dt must be a positive number of seconds, got {dt!r}") from None
     if not math.isfinite(value) or value <= 0.0:
-        raise ActuatorError(f"dt must be a positive finite step in seconds, got {dt!r}")
+        raise ActuatorError(f"dt must be a positive finite step in seconds, got {value:g}")
     return value

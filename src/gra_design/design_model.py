@@ -138,8 +138,9 @@ class Servo:
         for name in ("omega", "max_deflection", "max_rate"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
-                raise DesignModelError(f"servo {name} must be a positive finite number, got "
-                                       f"{value!r}")
+                raise DesignModelError(
+                    f"servo {name} must be a positive finite number, got "
+                    f"{format(value, 'g') if isinstance(value, float) else repr(value)}")
 
     @classmethod
     def from_params(cls, params: Any) -> Servo:
@@ -450,7 +451,7 @@ class DesignModel:
                 raise DesignModelError(f"sensor_std: unknown sensor {key!r}")
             v = float(val)
             if not (math.isfinite(v) and v >= 0.0):
-                raise DesignModelError(f"sensor_std[{key!r}] must be finite and >= 0, got {val!r}")
+                raise DesignModelError(f"sensor_std[{key!r}] must be finite and >= 0, got {v:g}")
             # A noise-free run still needs design weights: zero keeps the default.
             if v > 0.0:
                 table[key] = v

@@ -221,7 +221,7 @@ class StateSpaceModel:
         """
         dt = float(dt)
         if not np.isfinite(dt) or dt <= 0.0:
-            raise ValueError(f"dt must be a positive finite time step in seconds, got {dt!r}")
+            raise ValueError(f"dt must be a positive finite time step in seconds, got {dt:g}")
         m = self.n_inputs
         # The gust is one more held input of the same exponential, so u and w_g share it.
         Ad, inputs = zoh(self.A, np.hstack([self.B, self.Bg]), dt)
@@ -295,34 +295,74 @@ class StateSpaceModel:
         Raises
         ------
         ModelError
-            If the file is missing, unreadable, of another format, or its contents are invalid.
+            Naming the file and what is wrong with it: missing, a folder, empty, of another
+            format (with its first bytes), damaged, or with invalid contents.
         """
         path = Path(path)
+        if path.is_dir():
+            raise ModelError(f"{path}: is a folder, not a model file (.npz or .mat)")
         if not path.is_file():
             raise ModelError(f"{path}: no such model file")
         suffix = path.suffix.lower()
         if suffix == ".npz":
-            try:
-                with np.load(path, allow_pickle=False) as data:
-                    arrays = {k: data[k] for k in data.files}
-            except Exception as exc:  # noqa: BLE001 - any decoder failure means a bad file
-                raise ModelError(f"{path}: not a readable .npz model file ({exc})") from None
+            arrays = _read_npz(path)
         elif suffix == ".mat":
-            from scipy.io import loadmat
-
-            try:
-                raw = loadmat(path, squeeze_me=False, chars_as_strings=True)
-            except NotImplementedError:
-                raise ModelError(
-                    f"{path}: MATLAB v7.3 (HDF5) files are not supported; save with "
-                    "save(..., '-v7')"
-                ) from None
-            except Exception as exc:  # noqa: BLE001
-                raise ModelError(f"{path}: not a readable MATLAB .mat file ({exc})") from None
-            arrays = {k: _mat_value(v) for k, v in raw.items() if not k.startswith("__")}
+            arrays = _read_mat(path)
         else:
             raise ModelError(f"{path}: unsupported model file type {suffix!r} (use .npz or .mat)")
         return cls.from_arrays(arrays, source=str(path))
+
+
+#: How a ``.npz`` file (a zip archive) and a single ``.npy`` array begin.
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+_NPY_MAGIC = b"\x93NUMPY"
+
+
+def _head(path: Path, size: int = 16) -> bytes:
+    with path.open("rb") as fh:
+        return fh.read(size)
+
+
+def _read_npz(path: Path) -> dict[str, Any]:
+    """The arrays of a ``.npz`` model file, or a :class:`ModelError` saying what it is instead.
+
+    ``numpy.load`` takes any file that is not a zip archive for a pickle, and so calls a text
+    file "pickled data"; the file's first bytes say what it really is.
+    """
+    head = _head(path)
+    what = f"{path}: not a readable .npz model file"
+    if not head:
+        raise ModelError(f"{what}: the file is empty (0 bytes)")
+    if head.startswith(_NPY_MAGIC):
+        raise ModelError(f"{what}: it holds a single .npy array, not the named matrices of a "
+                         ".npz archive (write it with numpy.savez or gra-sil model --export)")
+    if not head.startswith(_ZIP_MAGIC):
+        raise ModelError(f"{what}: it is not a zip archive, as .npz files are (it starts with "
+                         f"{head!r})")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except Exception as exc:  # noqa: BLE001 - any decoder failure means a bad file
+        raise ModelError(f"{what}: the zip archive is damaged or cut short ({exc})") from None
+
+
+def _read_mat(path: Path) -> dict[str, Any]:
+    """The variables of a MATLAB ``.mat`` model file, or a :class:`ModelError` saying why not."""
+    from scipy.io import loadmat
+
+    head = _head(path)
+    what = f"{path}: not a readable MATLAB .mat file"
+    if not head:
+        raise ModelError(f"{what}: the file is empty (0 bytes)")
+    try:
+        raw = loadmat(path, squeeze_me=False, chars_as_strings=True)
+    except NotImplementedError:
+        raise ModelError(
+            f"{path}: MATLAB v7.3 (HDF5) files are not supported; save with save(..., '-v7')"
+        ) from None
+    except Exception as exc:  # noqa: BLE001 - any decoder failure means a bad file
+        raise ModelError(f"{what}: {exc} (it starts with {head!r})") from None
+    return {k: _mat_value(v) for k, v in raw.items() if not k.startswith("__")}
 
 
 def _mat_value(value: Any) -> Any:

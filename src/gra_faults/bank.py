@@ -51,7 +51,7 @@ class ActuatorBank:
             raise ActuatorError(f"params must be an ActuatorParams, got {type(params).__name__}")
         dt = float(dt)
         if not math.isfinite(dt) or dt <= 0.0:
-            raise ActuatorError(f"dt must be a positive finite step in seconds, got {dt!r}")
+            raise ActuatorError(f"dt must be a positive finite step in seconds, got {dt:g}")
         self.params = params
         self.dt = dt
         self._servo = servo_stepper(params, dt)
@@ -62,7 +62,7 @@ class ActuatorBank:
         """Back to rest at time ``t0``: surfaces at zero, no faults, nothing scheduled."""
         t0 = float(t0)
         if not math.isfinite(t0):
-            raise ActuatorError(f"t0 must be finite, got {t0!r}")
+            raise ActuatorError(f"t0 must be finite, got {t0:g}")
         self._t0 = t0
         self._t_next = t0
         self._k_last: int | None = None
@@ -126,7 +126,7 @@ class ActuatorBank:
             now = self._t_next
         now = float(now)
         if not math.isfinite(now):
-            raise FaultError(f"now must be finite, got {now!r}")
+            raise FaultError(f"now must be finite, got {now:g}")
         if spec.start_time < now - self.dt - self._tol:
             raise FaultError(
                 f"start_time {spec.start_time:g} s is more than one step ({self.dt:g} s) before "
@@ -203,7 +203,7 @@ class ActuatorBank:
             raise FaultError(f"step time t={t:g} s is off the step grid: expected {self._t_next:g}")
         for i, v in enumerate(u):
             if not math.isfinite(v):
-                raise FaultError(f"u_cmd[{i}] ({SURFACES[i]}) is not finite: {v!r}")
+                raise FaultError(f"u_cmd[{i}] ({SURFACES[i]}) is not finite: {v:g}")
         if self._pending:
             self._activate(t)
         dt = self.dt

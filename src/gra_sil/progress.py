@@ -37,7 +37,7 @@ class ProgressLine:
                  plain_every_s: float | None = 5.0, stream: TextIO | None = None) -> None:
         for label, value in (("every_s", every_s), ("plain_every_s", plain_every_s)):
             if value is not None and not value >= 0:
-                raise ValueError(f"{label}: must be >= 0 s, got {value!r}")
+                raise ValueError(f"{label}: must be >= 0 s, got {value:g}")
         self.stream = sys.stderr if stream is None else stream
         self.enabled = enabled
         #: Whether the status line is redrawn in place (the stream is a terminal).

@@ -28,13 +28,13 @@ class ReproduceError(RuntimeError):
     """A run failed; the message carries its last error lines."""
 
 
-def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
-            jobs: int = 2, bag_dir: Path = Path("bags"), progress: bool = True,
-            timeout: float = 900.0,
-            case_done: Callable[[str, list[Path]], None] | None = None) -> list[Path]:
-    """Run every pair through the graph; returns the bag paths in (case, controller) order.
+def check_request(cases: tuple[str, ...], controllers: tuple[str, ...], jobs: int) -> None:
+    """Refuse unknown cases or controllers and a job count below 1, before anything starts.
 
-    ``case_done(case, bags)`` is called as soon as every controller's run of a case is done.
+    Raises
+    ------
+    ScenarioError
+        Naming the flag and the bad value.
     """
     for case in cases:
         resolve_scenario_path(case)
@@ -43,6 +43,17 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
         raise ScenarioError(f"--controllers: unknown {bad} (known: {list(CONTROLLERS)})")
     if jobs < 1:
         raise ScenarioError(f"--jobs: must be >= 1, got {jobs}")
+
+
+def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
+            jobs: int = 2, bag_dir: Path = Path("bags"), progress: bool = True,
+            timeout: float = 900.0,
+            case_done: Callable[[str, list[Path]], None] | None = None) -> list[Path]:
+    """Run every pair through the graph; returns the bag paths in (case, controller) order.
+
+    ``case_done(case, bags)`` is called as soon as every controller's run of a case is done.
+    """
+    check_request(cases, controllers, jobs)
     bag_dir.mkdir(parents=True, exist_ok=True)
     bag_of = {(case, ctrl): bag_dir / f"{case}-{ctrl}.mcap"
               for case in cases for ctrl in controllers}

@@ -1,0 +1,38 @@
+"""The ``gra-sil`` console entry point: a Ctrl-C while the command line loads is one line.
+
+:mod:`gra_sil.cli` imports numpy and the contract, and each command imports much more (the
+bringup, rclpy): a few tenths of a second in which a Ctrl-C used to end in a
+``KeyboardInterrupt`` traceback from whatever was being imported.  This module imports nothing
+but the standard library, so its handler is in place as soon as the interpreter and the
+``gra_sil`` package are loaded, and it covers the imports, the parsing and the command.  A
+Ctrl-C before that (the interpreter's own start-up) is beyond any code of ours.
+"""
+
+from __future__ import annotations
+
+import sys
+
+#: The shell's exit status for a process ended by SIGINT (128 + 2).
+INTERRUPTED = 130
+
+
+def main() -> int:
+    """Run ``gra-sil`` with the process's arguments; a Ctrl-C at any point returns 130."""
+    try:
+        from gra_sil.cli import main as cli_main
+
+        return cli_main()
+    except KeyboardInterrupt:
+        _say_interrupted()
+        return INTERRUPTED
+
+
+def _say_interrupted() -> None:
+    """``gra-sil run: interrupted`` on stderr, once: a second Ctrl-C now is ignored, so it
+    cannot turn the exit into a traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    command = next((arg for arg in sys.argv[1:] if not arg.startswith("-")), "")
+    print(f"gra-sil {command}: interrupted" if command else "gra-sil: interrupted",
+          file=sys.stderr, flush=True)
