@@ -227,7 +227,7 @@ def test_ctrl_c_mid_run(tmp_path):
                  words=("bringup", "Ctrl-C (SIGINT)", "is complete"))
 
 
-@pytest.mark.parametrize("after_s", [0.0, 1.0], ids=["at-spawn", "nodes-starting"])
+@pytest.mark.parametrize("after_s", [0.0, 0.3], ids=["at-spawn", "nodes-starting"])
 def test_ctrl_c_at_start_up(tmp_path, after_s):
     run = Run(tmp_path, *LONG_RUN)
     run.pids()  # the processes have just been started

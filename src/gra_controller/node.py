@@ -7,7 +7,7 @@ import numpy as np
 from gra_contract.scenario import CONTROLLERS
 from gra_contract.topics import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
 from gra_controller.runtime import ControllerRuntime
-from gra_ros.node import GraNode, NodeSetupError, param_descriptor, run_node
+from gra_ros.node import GraNode, NodeSetupError, exit_now, param_descriptor, run_node
 
 
 class ControllerNode(GraNode):
@@ -40,4 +40,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_now(main())

@@ -10,7 +10,7 @@ import numpy as np
 
 from gra_contract.topics import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
 from gra_observer.runtime import ObserverRuntime
-from gra_ros.node import GraNode, run_node
+from gra_ros.node import GraNode, exit_now, run_node
 
 
 class ObserverNode(GraNode):
@@ -36,4 +36,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_now(main())

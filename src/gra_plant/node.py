@@ -26,7 +26,7 @@ from gra_contract.timing import TimeHistogram
 from gra_contract.topics import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
 from gra_plant.runtime import PlantRuntime
 from gra_ros.messages import DATA_QOS, LATCHED_QOS
-from gra_ros.node import GraNode, run_node
+from gra_ros.node import GraNode, exit_now, run_node
 
 
 class PlantNode(GraNode):
@@ -163,4 +163,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_now(main())

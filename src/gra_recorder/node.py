@@ -69,6 +69,7 @@ from gra_ros.node import (
     HOUSEKEEPING_S,
     ReadyAnnouncer,
     declare_realtime,
+    exit_now,
     go_realtime,
     read_end_notice,
 )
@@ -288,4 +289,4 @@ def _drain(node: RecorderNode, executor: EventsExecutor, expect_notice: bool = T
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_now(main())

@@ -30,11 +30,13 @@ from __future__ import annotations
 import faulthandler
 import json
 import math
+import os
 import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from typing import NoReturn
 
 import numpy as np
 import rclpy
@@ -77,6 +79,9 @@ HEARTBEAT_S = 0.5
 #: heartbeat) in its spin loop.  Not after every callback: in lockstep a node wakes several times
 #: per step, and ``rclpy.ok()`` with the checks cost more than some of the steps' mathematics.
 HOUSEKEEPING_S = 0.02
+
+#: How long a node at its last step waits for its data to be acknowledged (s).
+FINISH_WAIT_S = 5.0
 
 #: Exit status of a process that failed during the run (its traceback is in its log).
 EXIT_FAILED = 1
@@ -401,12 +406,31 @@ class GraNode(Node):
         self.get_logger().info(f"last step done ({self.steps_done} steps): finishing")
         self.extra_status["finishing"] = "true"
         self.publish_diagnostics()
-        timeout = rclpy.duration.Duration(seconds=5.0)
-        acked = all([pub.wait_for_all_acked(timeout) for pub in self.pubs.values()])
+        acked = wait_all_acked(self.pubs.values(), FINISH_WAIT_S)
         self.extra_status["data_acked"] = str(acked).lower()
         self.publish_diagnostics(final=True)
-        self.diag_pub.wait_for_all_acked(timeout)
+        wait_all_acked([self.diag_pub], FINISH_WAIT_S)
         self.finished = True
+
+
+def wait_all_acked(pubs: Iterable[rclpy.publisher.Publisher], timeout_s: float) -> bool:
+    """Wait until every publisher's samples are acknowledged by all its readers; False after
+    ``timeout_s``.
+
+    The publishers are polled together: each writer's readers acknowledge on that writer's own
+    heartbeat, so waiting on them one after the other (``wait_for_all_acked`` in turn) adds up
+    their periods, 0.3-0.4 s at the end of every run for the plant's five writers.
+    """
+    deadline = time.monotonic() + timeout_s
+    now = rclpy.duration.Duration(seconds=0)
+    pending = list(pubs)
+    while True:
+        pending = [pub for pub in pending if not pub.wait_for_all_acked(now)]
+        if not pending:
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
 
 
 def sim_stamp(t: float) -> Time:
@@ -462,6 +486,19 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
     finally:
         release(node, executor)
         orphan.clean()
+
+
+def exit_now(status: int) -> NoReturn:
+    """End the process with ``status`` once its node is released (:func:`run_node` returned):
+    flush the log, then skip the interpreter's teardown.
+
+    Everything that matters is done by then (the DDS participant is gone, the bag closed); what
+    is left is unloading modules and the middleware's static objects, which took 0.3 s of every
+    node's exit, and the bringup waits for the nodes before it closes the bag.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 # -- how a run ends ---------------------------------------------------------------------------

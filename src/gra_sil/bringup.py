@@ -9,12 +9,19 @@ scenario's faults through the fault service (the same service a person would use
 records them as events), opens the start barrier, shows progress from ``/diagnostics``, fails
 naming a node that dies (keeping the bag), and stops the recorder when every node has finished
 (it drains and closes the MCAP file).
+
+Nodes named in ``external`` (``--external``) are not started here: they run elsewhere, started
+with ``gra-sil node`` (:mod:`gra_sil.nodecli`, which builds its command line with
+:func:`_node_command` too), and the run waits for them at the start barrier.  With
+``inject_service`` off (``--no-inject-service``) the fault node offers no inject service and
+schedules the scenario's faults itself, so no fault beyond the scenario's can be asked for.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import shlex
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,13 +53,21 @@ from gra_ros.realtime import (
     fifo_thread,
     parse_cpus,
 )
+from gra_sil.external import check_external
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
 from gra_sil.progress import ProgressLine
-from gra_sil.supervisor import EXIT_GRACE_S, GraphError, GraphPlan, RunReport, Supervisor
+from gra_sil.supervisor import (
+    EXIT_GRACE_S,
+    HANG_S,
+    GraphError,
+    GraphPlan,
+    RunReport,
+    Supervisor,
+)
 
 __all__ = [
     "BAG_DIR", "EXIT_GRACE_S", "MODULES", "START_ORDER", "GraphError", "RunOptions", "RunReport",
-    "default_bag_path", "run_graph",
+    "default_bag_path", "join_command", "run_graph",
 ]
 
 #: Process start order: consumers first, the time master last.
@@ -81,15 +96,25 @@ class RunOptions:
     timeout: float = 600.0
     extra_faults: list[FaultEvent] = field(default_factory=list)
     #: SCHED_FIFO priority of the four nodes (the recorder runs one below them); ``None``:
-    #: :data:`DEFAULT_PRIORITY` where the OS permits it, normal scheduling otherwise; 0: off.
+    #: :data:`DEFAULT_PRIORITY` of the clock mode where the OS permits it, normal scheduling
+    #: otherwise; 0: off.
     rt_priority: int | None = None
     #: CPUs the nodes and the recorder may run on (``taskset -c`` form); empty: any.
     cpus: str = ""
+    #: Nodes started elsewhere (``gra-sil node``) that the run waits for instead of starting.
+    external: tuple[str, ...] = ()
+    #: Whether the fault node offers ``/gra/faults/inject``; without it the node applies the
+    #: scenario's own faults itself (and no other fault can be requested).
+    inject_service: bool = True
 
 
-#: SCHED_FIFO priority of the nodes by default: above every normal process and the IRQ
-#: threads' default of 50 is not needed here; below the kernel's own real-time threads.
-DEFAULT_PRIORITY = 20
+#: SCHED_FIFO priority of a run's processes by default, per clock mode: realtime runs, which
+#: have deadlines, get 20 (below the kernel's own real-time threads); lockstep runs, which have
+#: none, run at normal scheduling.  Lockstep under FIFO was 40 % faster, but a node spinning on
+#: a Fast DDS shared-memory lock held by a process of lower priority on the same CPU (which
+#: FIFO then never lets run: a priority inversion) froze two graphs of a test run for minutes;
+#: that risk buys a deadline, not speed.
+DEFAULT_PRIORITY: dict[str, int] = {"realtime": 20, "lockstep": 0}
 
 
 def default_bag_path(scenario: Scenario, controller: str) -> Path:
@@ -115,7 +140,7 @@ def run_graph(opts: RunOptions) -> RunReport:
         For bad input, before anything is started or deleted.
     """
     _check_options(opts)
-    priority = _choose_priority(opts.rt_priority)
+    priority = _choose_priority(opts.rt_priority, opts.clock)
     scenario_path = resolve_scenario_path(opts.scenario).resolve()
     scenario = load_scenario(scenario_path).with_overrides(rate=opts.rate, duration=opts.duration)
     bag = Path(opts.bag) if opts.bag else default_bag_path(scenario, opts.controller)
@@ -129,17 +154,19 @@ def run_graph(opts: RunOptions) -> RunReport:
     schedule_faults(FaultRuntime(scenario), scenario, (*scenario.faults, *opts.extra_faults))
     commands = {name: _node_command(name, scenario_path, opts, scenario, bag, models_file,
                                     priority)
-                for name in START_ORDER}
+                for name in START_ORDER if name not in opts.external}
     domain, lease = _choose_domain(opts.domain_id, f"gra-sil run {scenario.name}/"
                                                    f"{opts.controller}, bag {bag}")
     try:
         plan = GraphPlan(scenario, commands, _child_env(domain), bag, log_dir,
-                         faults=(*scenario.faults, *opts.extra_faults), timeout=opts.timeout)
+                         faults=(*scenario.faults, *opts.extra_faults) if opts.inject_service
+                         else (), timeout=opts.timeout, external=tuple(opts.external),
+                         inject_service=opts.inject_service, stall_s=_stall_limit(opts, scenario))
         # A leased id had no bound port; on an explicit one, participants mean: listen.
         explicit = opts.domain_id is not None or _explicit_env_domain()
         probe = explicit and domain_has_participants(domain)
-        # One above the nodes; its DDS threads, started in here, inherit it.
-        with fifo_thread(priority + 1 if priority else 0), \
+        # The nodes' priority: its DDS threads, started in here, inherit it.
+        with fifo_thread(priority), \
                 ros_client(domain, "gra_bringup") as ros:
             if probe:
                 _refuse_live_graph(ros, domain)
@@ -152,6 +179,9 @@ def run_graph(opts: RunOptions) -> RunReport:
             progress = ProgressLine(opts.progress)
             progress.line(f"gra-sil run: {scenario.name} / {opts.controller}, "
                           f"ROS_DOMAIN_ID={domain}, bag {bag}")
+            for name in opts.external:
+                progress.line(f"  waiting for the external {name} node: "
+                              f"{join_command(name, scenario_path, opts, domain)}")
             return Supervisor(plan, ros, progress).run()
     finally:
         if lease is not None:
@@ -170,25 +200,55 @@ def _check_options(opts: RunOptions) -> None:
     if opts.rt_priority is not None:
         RealtimeSettings(priority=opts.rt_priority)
     RealtimeSettings(cpus=parse_cpus(opts.cpus))
+    check_external(opts.external)
+    if not opts.inject_service and opts.extra_faults:
+        raise ValueError(f"--no-inject-service: the fault node then applies only the scenario's "
+                         f"own faults; put the {len(opts.extra_faults)} extra fault(s) into the "
+                         f"scenario file")
 
 
-def _choose_priority(asked: int | None) -> int:
-    """The nodes' SCHED_FIFO priority: the one asked for, else :data:`DEFAULT_PRIORITY` where
-    the OS permits it; when it does not, say so once and run at normal priority.
+def _stall_limit(opts: RunOptions, scenario: Scenario) -> float:
+    """How long a lockstep run may go without a step while every node reports before it is
+    called stalled: :data:`HANG_S`, plus two steps' pacing when ``--speed`` slows it."""
+    if opts.clock != "lockstep":
+        return math.inf  # the plant's timer steps on whatever the chain does
+    return HANG_S + (2 * scenario.dt / opts.speed if opts.speed > 0 else 0.0)
+
+
+def join_command(name: str, scenario_path: Path, opts: RunOptions, domain: int) -> str:
+    """The ``gra-sil node`` command that starts the external node ``name`` of this run (on
+    another machine: with the discovery settings that reach this one, see the README)."""
+    args = ["gra-sil", "node", name, "--scenario", str(scenario_path), "--controller",
+            opts.controller, "--domain", str(domain)]
+    for flag, value in (("--rate", opts.rate), ("--duration", opts.duration),
+                        ("--rt-priority", opts.rt_priority), ("--cpus", opts.cpus or None)):
+        if value is not None:
+            args += [flag, f"{value:g}" if isinstance(value, float) else str(value)]
+    if opts.clock != "lockstep":
+        args += ["--clock", opts.clock]
+    if name == "faults" and not opts.inject_service:
+        args.append("--no-inject-service")
+    return shlex.join(args)
+
+
+def _choose_priority(asked: int | None, clock: str, prog: str = "gra-sil run") -> int:
+    """The nodes' SCHED_FIFO priority: the one asked for, else the :data:`DEFAULT_PRIORITY` of
+    the ``clock`` mode where the OS permits it; when it does not, say so once and run at normal
+    priority.
 
     Raises
     ------
     RealtimeError
         If a priority was asked for explicitly and the OS refuses it.
     """
-    wanted = DEFAULT_PRIORITY if asked is None else asked
+    wanted = DEFAULT_PRIORITY[clock] if asked is None else asked
     refused = fifo_permitted(wanted) if wanted else None
     if refused is None:
         return wanted
     if asked is not None:
         raise RealtimeError(f"--rt-priority {asked}: {refused}; use --rt-priority 0 to run at "
                             "normal priority")
-    print(f"gra-sil run: note: {refused}; the nodes run at normal priority", file=sys.stderr)
+    print(f"{prog}: note: {refused}; the nodes run at normal priority", file=sys.stderr)
     return 0
 
 
@@ -274,9 +334,9 @@ def _refuse_live_graph(ros: RosClient, domain: int) -> None:
         )
 
 
-def _child_env(domain: int) -> dict[str, str]:
-    """The environment of every process of the run."""
-    env = isolated_env(domain)
+def _child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str]:
+    """The environment of every process of the run (``gra-sil node`` may widen discovery)."""
+    env = isolated_env(domain, discovery_range=discovery_range)
     # Small dense solves: BLAS threads only contend on a few cores, and one thread keeps every
     # process's floating-point results identical to the monolithic loop's.
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -285,23 +345,27 @@ def _child_env(domain: int) -> dict[str, str]:
 
 
 def _node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Scenario,
-                  bag: Path, models: Path, priority: int) -> list[str]:
+                  bag: Path | None, models: Path, priority: int) -> list[str]:
     """The command line of process ``name``, its parameters given as ``--ros-args -p``.
 
-    The recorder runs one priority below the nodes: the chain of a step then never waits for
-    it, and it catches up in the gaps (its readers are keep-all, so nothing is lost).
+    Every process of the run gets the same priority (the bringup too): they share Fast DDS's
+    shared-memory ports, whose locks wait by spinning and yielding, and a yield hands the CPU
+    only to a thread of the same priority; one of lower priority holding the lock would never
+    get it back.
     """
     params = {
         "scenario": str(scenario_path), "rate": float(scenario.rate),
         "duration": float(scenario.duration), "clock": opts.clock, "speed": float(opts.speed),
         "models": str(models),
-        "rt_priority": max(priority - 1, 1) if priority and name == "recorder" else priority,
+        "rt_priority": priority,
         "lock_memory": priority > 0,
     }
     if opts.cpus:  # an empty value does not parse as a ROS argument; the default is any CPU
         params["cpus"] = opts.cpus
     if name == "controller":
         params["mode"] = opts.controller
+    if name == "faults":
+        params["inject_service"] = opts.inject_service
     if name == "plant":
         params["wait_for_bringup"] = True
     if name == "recorder":

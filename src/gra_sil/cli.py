@@ -97,7 +97,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scenario=args.scenario, controller=args.controller, clock=args.clock, rate=args.rate,
         duration=args.duration, speed=args.speed, bag=args.bag, domain_id=args.domain,
         progress=not args.quiet, timeout=args.timeout, rt_priority=args.rt_priority,
-        cpus=args.cpus,
+        cpus=args.cpus, inject_service=not args.no_inject_service,
+        external=tuple(args.external.split(",")) if args.external is not None else (),
     )
     try:
         report = run_graph(opts)
@@ -149,10 +150,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from gra_sil.reproduce import ReproduceError, reproduce
+    from gra_sil.reproduce import ReproduceError, check_request, reproduce
 
     cases = tuple(args.cases.split(","))
     controllers = tuple(args.controllers.split(","))
+    check_request(cases, controllers, args.jobs)  # a bad flag is refused before the header
     print(f"gra-sil reproduce: {len(cases) * len(controllers)} graph runs "
           f"({', '.join(cases)} x {', '.join(controllers)}), {args.jobs} at a time", flush=True)
     try:
@@ -211,6 +213,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="reports", help="folder for gust_sweep.png")
     p.set_defaults(func=_cmd_sweep)
 
+    _add_run_parser(sub)
+    from gra_sil.nodecli import add_node_parser
+
+    add_node_parser(sub)
+    _add_fault_parser(sub)
+    return parser
+
+
+def _add_run_parser(sub: Any) -> None:
+    """``run SCENARIO ...``."""
     p = sub.add_parser("run", help="run a scenario through the ROS 2 node graph, record a bag")
     p.add_argument("scenario", help="scenario YAML or bundled name")
     p.add_argument("--controller", choices=CONTROLLERS, default="ftc")
@@ -226,13 +238,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=600.0, help="give up after this many s")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--rt-priority", type=int, metavar="N",
-                   help="SCHED_FIFO priority of the nodes, 1-90 (default: 20 where the OS "
-                        "permits it; 0: normal scheduling)")
+                   help="SCHED_FIFO priority of the run's processes, 1-90, or 0 for normal "
+                        "scheduling (default: 20 in realtime where the OS permits it, 0 in "
+                        "lockstep)")
     p.add_argument("--cpus", default="", metavar="LIST",
                    help="CPUs the nodes may use, e.g. 2-3 (default: any)")
+    p.add_argument("--external", metavar="NODES",
+                   help="nodes started elsewhere with `gra-sil node` (e.g. observer,controller): "
+                        "the run waits for them instead of starting them")
+    p.add_argument("--no-inject-service", action="store_true",
+                   help="the fault node offers no /gra/faults/inject; it applies the "
+                        "scenario's faults itself")
     p.set_defaults(func=_cmd_run)
-    _add_fault_parser(sub)
-    return parser
 
 
 def _add_fault_parser(sub: Any) -> None:

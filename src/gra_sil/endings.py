@@ -7,8 +7,9 @@ normal one the bringup raises :class:`GraphError` with that line and the state o
 (:func:`bag_state`).
 
 SIGINT (Ctrl-C) and SIGTERM to the bringup end a run in order rather than with a traceback
-(:class:`StopSignals`); :class:`HangWatchdog` finds a node that stopped reporting, and
-:class:`ExitWatchdog` one that does not exit after its final report.
+(:class:`StopSignals`); :class:`HangWatchdog` finds a node that stopped reporting,
+:class:`StallWatchdog` a lockstep chain that stands still while every node reports, and
+:class:`ExitWatchdog` a node that does not exit after its final report.
 """
 
 from __future__ import annotations
@@ -17,14 +18,16 @@ import contextlib
 import functools
 import os
 import signal
+import subprocess
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
 from gra_bag import MCAP_MAGIC, is_mcap
+from gra_contract.topics import NODES, consumed_by
 from gra_ros.node import EXIT_DISK_FULL, EXIT_FAILED, EXIT_SETUP
 
 #: A node that has sent its final report (its data are acknowledged by then) and is still
@@ -33,6 +36,14 @@ EXIT_GRACE_S = 10.0
 #: A node silent this long once the run is under way is hung (nodes report at least every
 #: :data:`gra_ros.node.HEARTBEAT_S`, stepping or waiting; see :class:`HangWatchdog`).
 HANG_S = 2.0
+#: The one process that ends only when told to, after the nodes: it closes the bag.
+RECORDER = "recorder"
+#: After SIGKILL, how long to wait for the process to be gone.
+KILL_WAIT_S = 2.0
+#: The nodes in the order one lockstep step passes through them (DESIGN.md §4): the plant's
+#: sensors of step k go to the observer, then the controller, then the fault node, whose
+#: deflection completes the plant's step k.  A node's ``step`` report counts the steps it did.
+CHAIN: tuple[str, ...] = ("observer", "controller", "faults", "plant")
 
 
 @dataclass(frozen=True)
@@ -164,6 +175,129 @@ class HangWatchdog:
             if quiet > self.hang_s:
                 return name, quiet
         return None
+
+
+def find_hang(hang: HangWatchdog, stall: StallWatchdog, watched: Sequence[str], now: float,
+              steps: Mapping[str, str], logs: Mapping[str, Path]) -> RunEnd | None:
+    """The end of a run in which a node of ``watched`` (running, not finishing) is hung
+    (:class:`HangWatchdog`) or, in lockstep, the chain stalled at it (:class:`StallWatchdog`);
+    ``None`` while neither.  ``steps`` holds each node's last reported step, ``logs`` the log
+    of every node the bringup started (an external node has none: it cannot be stopped here).
+    """
+    found = hang.silent(watched, now)
+    if found is None:
+        stalled = stall.stalled(watched, now)
+        return None if stalled is None else stall.end(*stalled)
+    name, quiet = found
+    detail = (f"no report for {quiet:.1f} s (limit {hang.hang_s:g} s), the last at its step "
+              f"{steps.get(name, '0')}; ")
+    if name not in logs:
+        return RunEnd("node-hung", name, "hung or gone: " + detail + "it is an external node: "
+                                         "look where it runs (`kill -USR1 <pid>` there writes "
+                                         "its threads' tracebacks)")
+    return RunEnd("node-hung", name, "hung: " + detail + "stopped with SIGKILL, its threads' "
+                                     f"tracebacks are in {logs[name]}")
+
+
+def exit_end(name: str, code: int | None, proc: Any, where: str) -> RunEnd:
+    """The end of a run whose process ``name`` (a :class:`~gra_sil.supervisor.NodeProcess`)
+    exited with ``code``; ``where`` says when (``after t = 1 s (step 200 of 2000)``)."""
+    if name == RECORDER and code == EXIT_DISK_FULL:
+        cause = proc.error_line().removeprefix("error: ") or "its file system is full"
+        return RunEnd("disk-full", name, f"stopped the run: {cause}")
+    if code is not None and code < 0:
+        return RunEnd("node-killed", name, f"was {describe_exit(code)} {where}; "
+                                           f"log: {proc.log_path}")
+    if code == 0:
+        return RunEnd("node-failed", name, f"exited before the end of the run {where}; "
+                                           f"log: {proc.log_path}")
+    cause = proc.error_line() or "no error line in its log"
+    return RunEnd("node-failed", name, f"{describe_exit(code)} (exit status {code}) {where}: "
+                                       f"{cause}; log: {proc.log_path}")
+
+
+def stop_processes(procs: Iterable[Any], wait: float) -> None:
+    """SIGTERM every process still running at once; SIGKILL those left after ``wait`` s."""
+    procs = list(procs)
+    for proc in procs:
+        proc.send(signal.SIGTERM)
+    reap(procs, wait)
+
+
+def reap(procs: Iterable[Any], wait: float) -> None:
+    """Wait up to ``wait`` s in all for the processes to exit; SIGKILL those still there.
+
+    No second SIGTERM: a node whose shutdown has begun may have given up its handler by then,
+    and would die on the spot instead of removing its shared-memory files.
+    """
+    deadline = time.monotonic() + wait
+    for proc in procs:
+        try:
+            proc.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.popen.kill()
+        proc.stop(wait=KILL_WAIT_S)
+
+
+class StallWatchdog:
+    """Finds a lockstep chain that stands still while every node is alive.
+
+    :class:`HangWatchdog` finds a node that went silent; here every node still reports (its
+    heartbeat, every :data:`gra_ros.node.HEARTBEAT_S`), yet no node's step count has changed
+    for ``stall_s``: a message of the chain was lost or never sent, and every node waits for
+    its inputs for ever.  Where the chain stopped is the first node, in :data:`CHAIN` order,
+    with the lowest step count: it is waiting for an input of that step.  Armed when the plant
+    first reports; only lockstep runs are watched (in realtime the plant's timer steps on).
+
+    Parameters
+    ----------
+    stall_s : float
+        Seconds without a step anywhere that make a stall (``math.inf``: never).
+    n_steps : int
+        Steps of the run; a node that has done them all is at the end, not stalled.
+    """
+
+    def __init__(self, stall_s: float, n_steps: int) -> None:
+        self.stall_s = stall_s
+        self.n_steps = n_steps
+        #: Each node's latest reported step count.
+        self.steps: dict[str, int] = {}
+        self.progress_at: float | None = None
+
+    def arm(self, now: float) -> None:
+        if self.progress_at is None:
+            self.progress_at = now
+
+    def report(self, name: str, step: int, now: float) -> None:
+        """Note ``name``'s step count; a change is progress (once armed)."""
+        if self.steps.get(name) != step:
+            self.steps[name] = step
+            if self.progress_at is not None:
+                self.progress_at = now
+
+    def stalled(self, watched: Iterable[str], now: float) -> tuple[str, float] | None:
+        """The node the chain stopped at and how long it has stood still, when that node is
+        one of ``watched`` (running, not finishing) and nothing moved for ``stall_s``."""
+        if self.progress_at is None or now - self.progress_at <= self.stall_s:
+            return None
+        known = [n for n in CHAIN if n in self.steps]
+        if len(known) < len(CHAIN):
+            return None
+        low = min(self.steps[n] for n in known)
+        name = next(n for n in known if self.steps[n] == low)
+        if low >= self.n_steps or name not in set(watched):
+            return None
+        return name, now - self.progress_at
+
+    def end(self, name: str, quiet: float) -> RunEnd:
+        """The run's end for a stall at ``name`` (see :meth:`stalled`)."""
+        step = self.steps[name]
+        inputs = ", ".join(t.name for t in consumed_by(name))
+        counts = ", ".join(f"{n} {self.steps[n]}" for n in NODES)
+        return RunEnd("node-hung", name, (
+            f"lockstep stalled: no step for {quiet:.1f} s (limit {self.stall_s:g} s) while every "
+            f"node reports; the chain stopped here: it waits for its inputs of step {step} "
+            f"({inputs}), so a message was lost or never sent (steps done: {counts})"))
 
 
 class Interrupted(BaseException):

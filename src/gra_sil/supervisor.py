@@ -3,16 +3,17 @@
 :func:`gra_sil.bringup.run_graph` decides what to run (a :class:`GraphPlan`) and hands it to a
 :class:`Supervisor`, which goes through its phases in order:
 
-1. :meth:`~Supervisor.start`: spawn the recorder and the four nodes, write ``run.json``; the plant
-   waits at its start barrier;
+1. :meth:`~Supervisor.start`: spawn the recorder and the nodes (not the external ones, which run
+   elsewhere: :mod:`gra_sil.external`), write ``run.json``; the plant waits at its start barrier;
 2. :meth:`~Supervisor.inject`: when the fault service is up, send the scenario's faults through
    it (the same service a person would use), so the bag records them as events;
 3. :meth:`~Supervisor.await_start`: announce ``bringup`` on the ready topic until the plant
    reports; it starts step 0 once every node and the recorder have matched all their topics;
 4. :meth:`~Supervisor.monitor`: show progress from ``/diagnostics`` until every node has
    finished; a node that dies, fails or hangs (silent for :data:`HANG_S`,
-   :class:`HangWatchdog`) ends the run naming it, one that does not exit after its final report
-   is stopped (:class:`ExitWatchdog`);
+   :class:`HangWatchdog`), or a lockstep chain that stalls while every node reports
+   (:class:`~gra_sil.endings.StallWatchdog`), ends the run naming the node; one that does not
+   exit after its final report is stopped (:class:`ExitWatchdog`);
 5. :meth:`~Supervisor.stop`: stop what still runs, the nodes before the recorder (so nothing is
    in flight when the bag closes), tell the recorder why the run ended (the end notice on
    :data:`~gra_ros.node.END_TOPIC`, which it records as ``gra_sil.end``) and wait until it has
@@ -46,7 +47,7 @@ import subprocess
 import sys
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,26 +63,32 @@ from gra_ros.shm import clean_stale_shm, process_start_time
 from gra_sil.endings import (
     EXIT_GRACE_S,
     HANG_S,
+    KILL_WAIT_S,
+    RECORDER,
     ExitWatchdog,
     GraphError,
     HangWatchdog,
     Interrupted,
     RunEnd,
+    StallWatchdog,
     StopSignals,
     bag_state,
     describe_exit,
+    exit_end,
+    find_hang,
+    reap,
     signal_end,
+    stop_processes,
 )
+from gra_sil.external import ExternalNodes
 from gra_sil.progress import ProgressLine
 
 __all__ = [
     "EXIT_GRACE_S", "HANG_S", "RECORDER", "ExitWatchdog", "GraphError", "GraphPlan",
     "HangWatchdog", "NodeProcess", "RunEnd", "RunReport", "StopSignals", "Supervisor",
-    "describe_exit", "stop_processes",
+    "child_setup", "describe_exit", "stop_processes",
 ]
 
-#: The one process that ends only when told to, after the nodes: it closes the bag.
-RECORDER = "recorder"
 #: Nodes still running this long after SIGTERM get SIGKILL.
 NODE_STOP_S = 1.0
 #: The recorder has this long to drain and close the bag after the end notice (it takes a
@@ -89,8 +96,6 @@ NODE_STOP_S = 1.0
 RECORDER_CLOSE_S = 10.0
 #: How long a recorder still starting has to match the end notice before it gets SIGTERM.
 NOTICE_MATCH_S = 0.5
-#: After SIGKILL, how long to wait for the process to be gone.
-KILL_WAIT_S = 2.0
 #: When a signal came after every node had finished.
 _DRAIN = "during the final drain, after every node had finished"
 #: The last line of a Python traceback: ``RuntimeError: ...``.
@@ -120,8 +125,12 @@ class RunReport:
 class GraphPlan:
     """What one run starts, decided before anything is started.
 
-    ``commands`` maps every process (the recorder and each of the contract's ``NODES``) to
-    its command line, in start order; ``faults`` are injected before step 0.
+    ``commands`` maps every process to start (the recorder and each of the contract's
+    ``NODES`` but the ``external`` ones, which run elsewhere) to its command line, in start
+    order; ``faults`` are injected before step 0 through the inject service, unless the run
+    has none (``inject_service`` false: the fault node applies the scenario's faults itself).
+    A lockstep run in which no step comes for ``stall_s`` while every node reports has stalled
+    (``math.inf``: not watched, as in realtime).
     """
 
     scenario: Scenario
@@ -131,11 +140,17 @@ class GraphPlan:
     log_dir: Path
     faults: tuple[FaultEvent, ...] = ()
     timeout: float = 600.0
+    external: tuple[str, ...] = ()
+    inject_service: bool = True
+    stall_s: float = math.inf
 
     def __post_init__(self) -> None:
-        missing = [n for n in (RECORDER, *NODES) if n not in self.commands]
+        missing = [n for n in (RECORDER, *NODES) if n not in self.commands
+                   and n not in self.external]
         if missing:
             raise ValueError(f"commands: no command line for {missing}")
+        if self.faults and not self.inject_service:
+            raise ValueError("faults: injected through the service, but the run has none")
         if not self.timeout > 0:
             raise ValueError(f"timeout: must be > 0 s, got {self.timeout!r}")
 
@@ -151,7 +166,7 @@ class NodeProcess:
         self.popen = subprocess.Popen(
             cmd, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL, start_new_session=True,
-            preexec_fn=functools.partial(_child_setup, os.getpid()),
+            preexec_fn=functools.partial(child_setup, os.getpid()),
         )
 
     def poll(self) -> int | None:
@@ -195,30 +210,7 @@ class NodeProcess:
         return self.popen.returncode
 
 
-def stop_processes(procs: Iterable[NodeProcess], wait: float) -> None:
-    """SIGTERM every process still running at once; SIGKILL those left after ``wait`` s."""
-    procs = list(procs)
-    for proc in procs:
-        proc.send(signal.SIGTERM)
-    reap(procs, wait)
-
-
-def reap(procs: Iterable[NodeProcess], wait: float) -> None:
-    """Wait up to ``wait`` s in all for the processes to exit; SIGKILL those still there.
-
-    No second SIGTERM: a node whose shutdown has begun may have given up its handler by then,
-    and would die on the spot instead of removing its shared-memory files.
-    """
-    deadline = time.monotonic() + wait
-    for proc in procs:
-        try:
-            proc.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.popen.kill()
-        proc.stop(wait=KILL_WAIT_S)
-
-
-def _child_setup(parent: int) -> None:
+def child_setup(parent: int) -> None:
     """In the child, before ``exec``: normal scheduling whatever the bringup runs at (a node
     takes its own real-time settings once built), and SIGTERM when the bringup dies, so no
     node outlives its run (Linux).
@@ -260,8 +252,12 @@ class Supervisor:
         #: The latest ``/diagnostics`` values of each node (``gra/`` prefix removed).
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.fault_responses: list[tuple[str, bool, str]] = []
-        self.watchdog = ExitWatchdog(self.procs, NODES)
+        #: The nodes started here; the external ones have no process in :attr:`procs`.
+        self.local = tuple(n for n in NODES if n not in plan.external)
+        self.external = ExternalNodes(plan.external)
+        self.watchdog = ExitWatchdog(self.procs, self.local)
         self.hang = HangWatchdog()
+        self.stall = StallWatchdog(plan.stall_s, plan.scenario.n_steps)
         self.deadline = math.inf
         self.started_at = math.nan
         self.wall_time = math.nan
@@ -317,7 +313,7 @@ class Supervisor:
         return RunEnd("finished", "graph", f"all {self.plan.scenario.n_steps} steps done")
 
     def _signal_end(self) -> RunEnd:
-        done = self.procs and all(self.procs[n].poll() == 0 for n in NODES)
+        done = self.procs and all(self._done(n) for n in NODES)
         return signal_end(self.signals.received[0], _DRAIN if done else self._where())
 
     def start(self) -> None:
@@ -344,9 +340,11 @@ class Supervisor:
         (plan.log_dir / "run.json").write_text(json.dumps({
             "domain_id": self.ros.domain_id, "bag": str(plan.bag),
             "pids": {n: p.popen.pid for n, p in self.procs.items()},
+            "external": list(plan.external),
         }, indent=2))
         self.ros.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                           self._on_diagnostics, DIAGNOSTICS_QOS)
+        self.external.watch(self.ros.node)
         self._announcer = ReadyAnnouncer(self.ros.node, "bringup")
         self.deadline = time.monotonic() + plan.timeout
 
@@ -354,8 +352,10 @@ class Supervisor:
         now = time.monotonic()
         for status in msg.status:
             name = status.name.removeprefix("gra/")
-            self.diagnostics[name] = diagnostic_values(status)
+            values = self.diagnostics[name] = diagnostic_values(status)
             self.hang.report(name, now)
+            if values.get("step", "").isdigit():
+                self.stall.report(name, int(values["step"]), now)
 
     def inject(self) -> None:
         """Once the fault node offers its service, send it the plan's faults.
@@ -367,10 +367,13 @@ class Supervisor:
         """
         from gra_interfaces.srv import InjectFault
 
+        if not self.plan.inject_service:
+            return
         # Seen on the graph first, while watching the processes; the call then waits until
         # this client has matched the server, and lets the server's side match too.
         self._spin_until(lambda: self.ros.node.count_services(INJECT_SERVICE) > 0,
-                         "the fault service")
+                         "the fault service" + (" (the external faults node must run without "
+                         "--no-inject-service)" if "faults" in self.plan.external else ""))
         for event in self.plan.faults:
             label = f"{event.surface}/{event.kind}"
             req = InjectFault.Request(
@@ -396,6 +399,7 @@ class Supervisor:
             self._announcer.tick(False, [])
             self._watch()
         self.hang.arm(time.monotonic())
+        self.stall.arm(time.monotonic())
 
     def monitor(self) -> None:
         """Watch processes, diagnostics and progress until every node has finished."""
@@ -430,7 +434,9 @@ class Supervisor:
             hung = self.procs[end.node]
             hung.send(signal.SIGUSR1)  # its threads' tracebacks to its log (run_node)
             time.sleep(0.2)
-            hung.send(signal.SIGKILL)  # stuck in a callback, it would not see SIGTERM
+            # Stuck in a callback it would not see SIGTERM; still reporting (a stall), it waits.
+            if self.hang.silent([end.node], time.monotonic()) is not None:
+                hung.send(signal.SIGKILL)
         for name in NODES:
             if name in self.procs:
                 self.procs[name].send(signal.SIGTERM)
@@ -502,13 +508,16 @@ class Supervisor:
         self._check_procs()
         now = time.monotonic()
         self.watchdog.check(self.diagnostics, now)
-        if all(self.procs[n].poll() == 0 or n in self.watchdog.stopped for n in NODES):
+        if all(self._done(n) for n in NODES):
             self.finished = True
             return
         self._check_hang(now)
+        mismatch = self.external.check_mode(self.diagnostics, self.plan.inject_service)
+        if mismatch is not None:
+            raise GraphError(mismatch.line(), mismatch)
         if now > self.deadline:
             raise self._error("bringup", f"timed out after {self.plan.timeout:g} s "
-                                         f"{self._where()}")
+                                         f"{self._where()}{self._external_note()}")
         if self.progress.due():
             sc = self.plan.scenario
             step = int(self.diagnostics.get("plant", {}).get("step", "0"))
@@ -517,26 +526,35 @@ class Supervisor:
             self.progress.status(f"  t = {sim_t:6.2f} / {sc.duration:g} s   real-time factor "
                                  f"{rtf:5.2f}   step {step}/{sc.n_steps}")
 
+    def _done(self, name: str) -> bool:
+        """Whether node ``name`` has finished: its process exited with 0 (or was stopped by
+        the exit watchdog after its final report); an external node, its final report came."""
+        if name in self.plan.external:
+            return self.diagnostics.get(name, {}).get("final") == "true"
+        proc = self.procs.get(name)
+        return proc is not None and (proc.poll() == 0 or name in self.watchdog.stopped)
+
     def _check_hang(self, now: float) -> None:
         """Fail naming a running node that has not reported for :data:`HANG_S` (one that is
-        waiting for its last data to be acknowledged, or has finished, is not watched)."""
-        watched = [n for n in NODES if self.procs[n].poll() is None
+        waiting for its last data to be acknowledged, or has finished, is not watched), or, in
+        lockstep, the node where the chain stopped when no step came for ``plan.stall_s``
+        while every node reports (:func:`~gra_sil.endings.find_hang`)."""
+        watched = [n for n in NODES if (n not in self.procs or self.procs[n].poll() is None)
                    and "true" not in (self.diagnostics.get(n, {}).get(k) for k in
                                       ("final", "finishing"))]
-        if self.hang.silent(watched, now) is None:
+        logs = {n: p.log_path for n, p in self.procs.items()}
+
+        def found(at: float) -> RunEnd | None:
+            steps = {n: d.get("step", "0") for n, d in self.diagnostics.items()}
+            return find_hang(self.hang, self.stall, watched, at, steps, logs)
+
+        if found(now) is None:
             return
         # Reports may be waiting in this process (it was slow itself): take them first.
-        self.ros.spin_until(lambda: self.hang.silent(watched, time.monotonic()) is None, 0.1)
-        found = self.hang.silent(watched, time.monotonic())
-        if found is None:
-            return
-        name, quiet = found
-        step = self.diagnostics.get(name, {}).get("step", "0")
-        raise GraphError(f"node '{name}' hung", RunEnd(
-            "node-hung", name,
-            f"hung: no report for {quiet:.1f} s (limit {HANG_S:g} s), the last at its step "
-            f"{step}; stopped with SIGKILL, its threads' tracebacks are in "
-            f"{self.procs[name].log_path}"))
+        self.ros.spin_until(lambda: found(time.monotonic()) is None, 0.1)
+        end = found(time.monotonic())
+        if end is not None:
+            raise GraphError(f"node '{end.node}' hung", end)
 
     def _spin_until(self, done: Callable[[], bool], what: str) -> None:
         """Spin until ``done()``, failing if a node dies or the run's time is up."""
@@ -546,7 +564,13 @@ class Supervisor:
 
         if not self.ros.spin_until(checked, self.deadline - time.monotonic()):
             raise self._error("bringup", f"timed out after {self.plan.timeout:g} s waiting "
-                                         f"for {what}")
+                                         f"for {what}{self._external_note()}")
+
+    def _external_note(self) -> str:
+        """Which external nodes never announced ready (empty when none is external)."""
+        if "plant" in self.diagnostics:
+            return ""
+        return self.external.note(self.ros.node.get_node_names())
 
     def _check_procs(self) -> None:
         """Fail if a node ended other than by finishing (the recorder ends only when told)."""
@@ -559,19 +583,7 @@ class Supervisor:
 
     def _exit_end(self, name: str, code: int | None) -> RunEnd:
         """The end of a run whose process ``name`` exited with ``code``."""
-        proc = self.procs[name]
-        if name == RECORDER and code == EXIT_DISK_FULL:
-            cause = proc.error_line().removeprefix("error: ") or "its file system is full"
-            return RunEnd("disk-full", name, f"stopped the run: {cause}")
-        if code is not None and code < 0:
-            return RunEnd("node-killed", name, f"was {describe_exit(code)} {self._where()}; "
-                                               f"log: {proc.log_path}")
-        if code == 0:
-            return RunEnd("node-failed", name, f"exited before the end of the run "
-                                               f"{self._where()}; log: {proc.log_path}")
-        cause = proc.error_line() or "no error line in its log"
-        return RunEnd("node-failed", name, f"{describe_exit(code)} (exit status {code}) "
-                                           f"{self._where()}: {cause}; log: {proc.log_path}")
+        return exit_end(name, code, self.procs[name], self._where())
 
     def _error(self, node: str, detail: str) -> GraphError:
         end = RunEnd("error", node, detail)
