@@ -35,11 +35,11 @@ class PeakMemory(threading.Thread):
         super().__init__(daemon=True)
         self.log_dir = log_dir
         self.peak_kib: dict[str, int] = {}
-        self._stop = threading.Event()
+        self._done = threading.Event()
 
     def run(self) -> None:
         pids: dict[str, int] = {}
-        while not self._stop.wait(0.2):
+        while not self._done.wait(0.2):
             if not pids:
                 try:
                     pids = json.loads((self.log_dir / "run.json").read_text())["pids"]
@@ -56,7 +56,7 @@ class PeakMemory(threading.Thread):
                                                   int(line.split()[1]))
 
     def stop(self) -> dict[str, int]:
-        self._stop.set()
+        self._done.set()
         self.join()
         return self.peak_kib
 

@@ -8,10 +8,11 @@ recorder, every topic recorded) on the LIP case with FTC.
 
 Figures:
 * steady-state steps/s: the steps of a long run minus a short run, over the difference of their
-  wall times, so start-up and shut-down cancel;
-* whole-run steps/s of the short run (start and stop included);
-* start + stop overhead: the short run's wall time minus its steps at the steady rate, against
-  the ring's own (its wall time minus its cycles at its rate).
+  stepping times, against the ring's cycles/s;
+* ``gra-sil run`` of the short run as a user starts it: the time from the command to step 0 plus
+  from the last step to the command's exit (from the plant's log stamps), against the ring's
+  own start and stop (its wall time minus its cycles at its rate); the wall time in all noted;
+* two long runs started together (as ``make run`` does): each one's steps/s against one alone.
 
 Usage: ``python benchmarks/bench_graph.py [--short 10] [--long 40] [--cycles 20000]``
 """
@@ -119,29 +120,20 @@ def main() -> int:
     n_s, w_s = graph_run(args.short, args.controller)
     n_l, w_l = graph_run(args.long, args.controller)
     steady = (n_l - n_s) / (w_l - w_s)
-    overhead = w_s - n_s / steady
     ring_overhead = ring_wall - args.cycles / ring_rate
     print(f"bare 4-process rclpy ring : {ring_rate:8.0f} cycles/s, start+stop "
           f"{ring_overhead:.2f} s")
     print(f"lockstep graph, steady    : {steady:8.0f} steps/s ({args.long:g} s run minus "
           f"{args.short:g} s run, LIP/{args.controller})")
-    print(f"lockstep graph, {args.short:g} s run  : {n_s / w_s:8.0f} steps/s, wall {w_s:.2f} s, "
-          f"start+stop {overhead:.2f} s")
     emit("lockstep graph", f"steady state, LIP/{args.controller}", steady, "steps/s",
          "bare 4-process ring", ring_rate)
-    emit("lockstep graph", f"whole {args.short:g} s run", n_s / w_s, "steps/s",
-         "bare 4-process ring", ring_rate)
-    emit("lockstep graph", "start + stop overhead", overhead, "s", "bare ring's own",
-         ring_overhead, higher_is_better=False)
     wall, to_step0, to_exit = cli_timeline(args.short)
     print(f"gra-sil run, {args.short:g} s     : wall {wall:.2f} s in all, step 0 after "
           f"{to_step0:.2f} s, exit {to_exit:.2f} s after the last step")
-    emit("lockstep graph", f"gra-sil run {args.short:g} s, wall in all", wall, "s",
-         "goal", 3.0, higher_is_better=False)
-    emit("lockstep graph", "command to step 0", to_step0, "s", "goal", 1.0,
-         higher_is_better=False)
-    emit("lockstep graph", "last step to exit", to_exit, "s", "goal", 0.5,
-         higher_is_better=False)
+    emit("lockstep graph", f"gra-sil run {args.short:g} s: command to step 0 + last step to exit",
+         to_step0 + to_exit, "s", "bare ring's own start + stop", ring_overhead,
+         higher_is_better=False,
+         note=f"step 0 after {to_step0:.2f} s, exit {to_exit:.2f} s after; {wall:.2f} s in all")
     pair = two_at_once(args.long)
     solo = n_l / w_l
     print(f"two runs at once          : {pair[0]:8.0f} and {pair[1]:8.0f} steps/s, alone "

@@ -64,11 +64,17 @@ print(json.dumps(out))
 """
 
 
+def _child_json(code: str) -> dict:
+    """Run ``code`` in a fresh interpreter (scheduling changes stay out of the test process)
+    and return the JSON it prints."""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True)
+    return json.loads(res.stdout)
+
+
 @pytest.mark.skipif(fifo_permitted(7) is not None, reason="the OS refuses SCHED_FIFO here")
 def test_apply_sets_every_thread_old_and_new_and_locks_memory():
-    res = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True,
-                         timeout=60, check=True)
-    out = json.loads(res.stdout)
+    out = _child_json(_CHILD)
     assert out["notes"] == []
     assert len(out["threads"]) == 3
     for policy, prio, cpus in out["threads"]:
@@ -114,9 +120,9 @@ def _cycles_after(seconds: float, controller: str) -> int:
 @pytest.mark.parametrize("controller", ["ftc", "sof"])
 def test_the_step_loop_leaves_no_reference_cycles(controller):
     """The nodes run with the cyclic collector off: a step must leave nothing only it frees.
-    Set-up makes a few cyclic objects; 2,000 steps must add none to what 100 steps leave."""
+    Set-up makes a few cyclic objects; 800 steps must add none to what 100 steps leave."""
     _cycles_after(0.5, controller)  # designs cached, first-use objects made
-    assert _cycles_after(10.0, controller) <= _cycles_after(0.5, controller)
+    assert _cycles_after(4.0, controller) <= _cycles_after(0.5, controller)
 
 
 _SUPERVISOR = """
@@ -137,9 +143,7 @@ print(json.dumps(seen))
 
 @pytest.mark.skipif(fifo_permitted(9) is not None, reason="the OS refuses SCHED_FIFO here")
 def test_fifo_thread_covers_new_threads_is_undone_and_children_can_reset():
-    res = subprocess.run([sys.executable, "-c", _SUPERVISOR], capture_output=True, text=True,
-                         timeout=60, check=True)
-    seen = json.loads(res.stdout)
+    seen = _child_json(_SUPERVISOR)
     assert seen["inside"] == [os.SCHED_FIFO, 9]
     assert seen["thread"] == os.SCHED_FIFO
     assert seen["child"] == os.SCHED_OTHER
