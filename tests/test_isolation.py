@@ -80,20 +80,22 @@ def _process_env(pid: int) -> dict[str, str] | None:
     return {key: env.get(key, "") for key in ISOLATION_VARS}
 
 
-def _note_environments(run: Outcome, proc, timeout: float = TIMEOUT_S) -> None:
-    """Wait for the run's ``run.json``, then read its processes' environments."""
+def _note_environments(run: Outcome, proc) -> bool:
+    """Once the run's ``run.json`` exists, read its processes' environments; whether this run
+    is done with (noted, or its bringup already gone: the exit status tells why)."""
     path = run.bag.with_suffix(".logs") / "run.json"
-    deadline = time.monotonic() + timeout
-    while not path.exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            return  # the exit status tells why
-        time.sleep(0.05)
-    info = json.loads(path.read_text())
+    if not path.exists():
+        return proc.poll() is not None
+    try:
+        info = json.loads(path.read_text())
+    except ValueError:  # being written
+        return False
     run.run_json_domain = info["domain_id"]
     for name, pid in info["pids"].items():
         env = _process_env(pid)
         if env is not None:
             run.envs[name] = env
+    return True
 
 
 @pytest.fixture(scope="module")
@@ -109,8 +111,12 @@ def parallel(tmp_path_factory) -> list[Outcome]:
                                             "--timeout", f"{TIMEOUT_S:g}")
             started.append((proc, lease))
             runs.append(Outcome(case, ctrl, bag, domain))
-        for run, (proc, _) in zip(runs, started, strict=True):
-            _note_environments(run, proc)
+        # All at once: a run whose run.json came early may be over before a later one's.
+        pending = [(run, proc) for run, (proc, _) in zip(runs, started, strict=True)]
+        deadline = time.monotonic() + TIMEOUT_S
+        while pending and time.monotonic() < deadline:
+            pending = [(run, proc) for run, proc in pending if not _note_environments(run, proc)]
+            time.sleep(0.02)
         for run, (proc, lease) in zip(runs, started, strict=True):
             run.code, _out, run.err = finish(proc, lease, timeout=TIMEOUT_S + 60)
     finally:
