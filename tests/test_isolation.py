@@ -70,10 +70,13 @@ class Outcome:
 
 
 def _process_env(pid: int) -> dict[str, str] | None:
-    """The isolation variables of a live process, ``None`` once it is gone."""
+    """The isolation variables of a live process, ``None`` once it is gone (or a zombie not yet
+    reaped by its bringup, whose environment reads empty)."""
     try:
         raw = Path(f"/proc/{pid}/environ").read_bytes()
     except OSError:
+        return None
+    if not raw:
         return None
     pairs = (item.split(b"=", 1) for item in raw.split(b"\0") if b"=" in item)
     env = {k.decode(): v.decode(errors="replace") for k, v in pairs}
