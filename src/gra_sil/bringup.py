@@ -95,7 +95,7 @@ class RunOptions:
     progress: bool = True
     timeout: float = 600.0
     extra_faults: list[FaultEvent] = field(default_factory=list)
-    #: SCHED_FIFO priority of the four nodes (the recorder runs one below them); ``None``:
+    #: SCHED_FIFO priority of every process of the run (one priority for all); ``None``:
     #: :data:`DEFAULT_PRIORITY` of the clock mode where the OS permits it, normal scheduling
     #: otherwise; 0: off.
     rt_priority: int | None = None
