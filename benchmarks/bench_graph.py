@@ -114,9 +114,9 @@ def main() -> int:
     args = ap.parse_args()
     if not 0 < args.short < args.long:
         ap.error("need 0 < --short < --long")
-    from gra_sil.bringup import _choose_priority
+    from gra_sil.bringup import choose_priority
 
-    ring_rate, ring_wall = ring(args.cycles, _choose_priority(None, "lockstep"))
+    ring_rate, ring_wall = ring(args.cycles, choose_priority(None, "lockstep"))
     n_s, w_s = graph_run(args.short, args.controller)
     n_l, w_l = graph_run(args.long, args.controller)
     steady = (n_l - n_s) / (w_l - w_s)

@@ -23,7 +23,6 @@ In each case the node first drains what is queued, for at most :data:`DRAIN_MAX_
 from __future__ import annotations
 
 import io
-import math
 import signal
 import struct
 import sys
@@ -66,7 +65,7 @@ from gra_ros.messages import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS
 from gra_ros.node import (
     EXIT_DISK_FULL,
     EXIT_SETUP,
-    HOUSEKEEPING_S,
+    Housekeeping,
     ReadyAnnouncer,
     declare_realtime,
     exit_now,
@@ -220,12 +219,10 @@ def main(argv: list[str] | None = None) -> int:
         node = RecorderNode()
         executor.add_node(node)
         go_realtime(node, node.realtime)
-        checked = -math.inf
+        housekeeping = Housekeeping()  # not per message: 11 of them come per step
         while not stop and node.end is None and node.full is None:
             executor.spin_once(timeout_sec=0.05)
-            now = time.monotonic()
-            if now - checked >= HOUSEKEEPING_S:  # not per message: 11 of them per step
-                checked = now
+            if housekeeping.due():
                 if not rclpy.ok():
                     break
                 node.tick()

@@ -90,6 +90,22 @@ EXIT_SETUP = 2
 #: Exit status of the recorder when the bag's file system is full (the bag is closed).
 EXIT_DISK_FULL = 3
 
+
+class Housekeeping:
+    """Says when a spin loop's housekeeping is due: at most every :data:`HOUSEKEEPING_S`."""
+
+    def __init__(self) -> None:
+        self._last = -math.inf
+
+    def due(self) -> bool:
+        """True, and the clock restarted, once :data:`HOUSEKEEPING_S` has passed."""
+        now = time.monotonic()
+        if now - self._last < HOUSEKEEPING_S:
+            return False
+        self._last = now
+        return True
+
+
 class NodeSetupError(Exception):
     """A node cannot start (bad parameter, bad scenario); printed as one line, exit status 2."""
 
@@ -422,10 +438,10 @@ def wait_all_acked(pubs: Iterable[rclpy.publisher.Publisher], timeout_s: float) 
     their periods, 0.3-0.4 s at the end of every run for the plant's five writers.
     """
     deadline = time.monotonic() + timeout_s
-    now = rclpy.duration.Duration(seconds=0)
+    no_wait = rclpy.duration.Duration(seconds=0)
     pending = list(pubs)
     while True:
-        pending = [pub for pub in pending if not pub.wait_for_all_acked(now)]
+        pending = [pub for pub in pending if not pub.wait_for_all_acked(no_wait)]
         if not pending:
             return True
         if time.monotonic() > deadline:
@@ -465,12 +481,10 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
         executor = EventsExecutor()
         executor.add_node(node)
         go_realtime(node, node.realtime)  # after the executor: its threads are set too
-        checked = -math.inf
+        housekeeping = Housekeeping()
         while not node.finished:
             executor.spin_once(timeout_sec=0.05)
-            now = time.monotonic()
-            if now - checked >= HOUSEKEEPING_S:
-                checked = now
+            if housekeeping.due():
                 if not rclpy.ok():
                     break
                 node.tick()

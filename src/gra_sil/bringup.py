@@ -12,7 +12,7 @@ naming a node that dies (keeping the bag), and stops the recorder when every nod
 
 Nodes named in ``external`` (``--external``) are not started here: they run elsewhere, started
 with ``gra-sil node`` (:mod:`gra_sil.nodecli`, which builds its command line with
-:func:`_node_command` too), and the run waits for them at the start barrier.  With
+:func:`node_command` too), and the run waits for them at the start barrier.  With
 ``inject_service`` off (``--no-inject-service``) the fault node offers no inject service and
 schedules the scenario's faults itself, so no fault beyond the scenario's can be asked for.
 """
@@ -67,7 +67,8 @@ from gra_sil.supervisor import (
 
 __all__ = [
     "BAG_DIR", "EXIT_GRACE_S", "MODULES", "START_ORDER", "GraphError", "RunOptions", "RunReport",
-    "default_bag_path", "join_command", "run_graph",
+    "check_options", "child_env", "choose_priority", "default_bag_path", "designs_untried",
+    "join_command", "node_command", "run_graph",
 ]
 
 #: Process start order: consumers first, the time master last.
@@ -139,8 +140,8 @@ def run_graph(opts: RunOptions) -> RunReport:
     ScenarioError, DomainError, ValueError
         For bad input, before anything is started or deleted.
     """
-    _check_options(opts)
-    priority = _choose_priority(opts.rt_priority, opts.clock)
+    check_options(opts)
+    priority = choose_priority(opts.rt_priority, opts.clock)
     scenario_path = resolve_scenario_path(opts.scenario).resolve()
     scenario = load_scenario(scenario_path).with_overrides(rate=opts.rate, duration=opts.duration)
     bag = Path(opts.bag) if opts.bag else default_bag_path(scenario, opts.controller)
@@ -148,17 +149,17 @@ def run_graph(opts: RunOptions) -> RunReport:
     log_dir = bag.with_suffix(".logs")
     models_file = log_dir / "models.npz"
     models = checked_models(scenario)
-    if _designs_untried(scenario):
+    if designs_untried(scenario):
         build_runtimes(scenario, opts.controller, models)
     # The fault node would refuse them only once the graph is up.
     schedule_faults(FaultRuntime(scenario), scenario, (*scenario.faults, *opts.extra_faults))
-    commands = {name: _node_command(name, scenario_path, opts, scenario, bag, models_file,
+    commands = {name: node_command(name, scenario_path, opts, scenario, bag, models_file,
                                     priority)
                 for name in START_ORDER if name not in opts.external}
     domain, lease = _choose_domain(opts.domain_id, f"gra-sil run {scenario.name}/"
                                                    f"{opts.controller}, bag {bag}")
     try:
-        plan = GraphPlan(scenario, commands, _child_env(domain), bag, log_dir,
+        plan = GraphPlan(scenario, commands, child_env(domain), bag, log_dir,
                          faults=(*scenario.faults, *opts.extra_faults) if opts.inject_service
                          else (), timeout=opts.timeout, external=tuple(opts.external),
                          inject_service=opts.inject_service, stall_s=_stall_limit(opts, scenario))
@@ -188,7 +189,7 @@ def run_graph(opts: RunOptions) -> RunReport:
             lease.release()
 
 
-def _check_options(opts: RunOptions) -> None:
+def check_options(opts: RunOptions) -> None:
     if opts.controller not in CONTROLLERS:
         raise ValueError(f"controller: must be one of {list(CONTROLLERS)}, got {opts.controller!r}")
     if opts.clock not in CLOCK_MODES:
@@ -231,7 +232,7 @@ def join_command(name: str, scenario_path: Path, opts: RunOptions, domain: int) 
     return shlex.join(args)
 
 
-def _choose_priority(asked: int | None, clock: str, prog: str = "gra-sil run") -> int:
+def choose_priority(asked: int | None, clock: str, prog: str = "gra-sil run") -> int:
     """The nodes' SCHED_FIFO priority: the one asked for, else the :data:`DEFAULT_PRIORITY` of
     the ``clock`` mode where the OS permits it; when it does not, say so once and run at normal
     priority.
@@ -263,7 +264,7 @@ def _check_bag_path(bag: Path) -> None:
         raise ValueError(f"--bag: folder {str(folder)!r} is not writable")
 
 
-def _designs_untried(scenario: Scenario) -> bool:
+def designs_untried(scenario: Scenario) -> bool:
     """Whether the scenario changes an input of the observer and controller designs (model,
     rate, actuator, observer, controller or noise settings) from the defaults every test
     designs with.  Only then does the bringup design them itself before starting (0.5-1 s),
@@ -334,7 +335,7 @@ def _refuse_live_graph(ros: RosClient, domain: int) -> None:
         )
 
 
-def _child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str]:
+def child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str]:
     """The environment of every process of the run (``gra-sil node`` may widen discovery)."""
     env = isolated_env(domain, discovery_range=discovery_range)
     # Small dense solves: BLAS threads only contend on a few cores, and one thread keeps every
@@ -344,7 +345,7 @@ def _child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str
     return env
 
 
-def _node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Scenario,
+def node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Scenario,
                   bag: Path | None, models: Path, priority: int) -> list[str]:
     """The command line of process ``name``, its parameters given as ``--ros-args -p``.
 

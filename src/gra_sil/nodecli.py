@@ -4,7 +4,7 @@ A flight-control computer or a second PC joins a bench this way: ``gra-sil run .
 NAME`` waits for the node instead of starting it (:mod:`gra_sil.external`), and ``gra-sil node
 NAME`` with the run's scenario, controller, rate and duration starts it here.  The node is
 started as the bringup would start it: the same command line and ``--ros-args -p`` parameters
-(:func:`gra_sil.bringup._node_command`), the same environment (:func:`gra_sil.bringup._child_env`:
+(:func:`gra_sil.bringup.node_command`), the same environment (:func:`gra_sil.bringup.child_env`:
 the domain, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless ``--discovery-range`` widens it,
 the Fast DDS profile, one BLAS thread) and the same SCHED_FIFO priority rule.  Without
 ``--models`` it builds the run's models file itself, as the bringup does, into a temporary
@@ -79,18 +79,18 @@ def run_node_command(args: argparse.Namespace) -> int:
     from gra_faults.runtime import FaultRuntime
     from gra_sil.bringup import (
         RunOptions,
-        _check_options,
-        _child_env,
-        _choose_priority,
-        _designs_untried,
-        _node_command,
+        check_options,
+        child_env,
+        choose_priority,
+        designs_untried,
+        node_command,
     )
     from gra_sil.loop import build_runtimes, checked_models, schedule_faults
 
     opts = RunOptions(scenario=args.scenario, controller=args.controller, clock=args.clock,
                       rate=args.rate, duration=args.duration, rt_priority=args.rt_priority,
                       cpus=args.cpus, inject_service=not args.no_inject_service)
-    _check_options(opts)
+    check_options(opts)
     if args.name in STAY_WITH_BRINGUP:  # a second time master would corrupt the run
         raise ValueError(f"the {args.name} cannot run on its own: "
                          f"{STAY_WITH_BRINGUP[args.name]} (`gra-sil run`)")
@@ -112,12 +112,12 @@ def run_node_command(args: argparse.Namespace) -> int:
             models = checked_models(scenario)
             folder = Path(tempfile.mkdtemp(prefix=f"gra-sil-node-{args.name}-"))
             models_file = write_models(folder / "models.npz", scenario, *models)
-        if args.name in ("observer", "controller") and _designs_untried(scenario):
+        if args.name in ("observer", "controller") and designs_untried(scenario):
             build_runtimes(scenario, opts.controller, models)  # a failing design: refused now
-        priority = _choose_priority(opts.rt_priority, opts.clock, "gra-sil node")
-        cmd = _node_command(args.name, scenario_path, opts, scenario, None, models_file,
+        priority = choose_priority(opts.rt_priority, opts.clock, "gra-sil node")
+        cmd = node_command(args.name, scenario_path, opts, scenario, None, models_file,
                             priority)
-        env = _child_env(domain, args.discovery_range)
+        env = child_env(domain, args.discovery_range)
         print(f"gra-sil node: {args.name} of {scenario.name}/{opts.controller} on "
               f"ROS_DOMAIN_ID={domain} (discovery {args.discovery_range}), waiting for the "
               "run's other nodes", file=sys.stderr, flush=True)
