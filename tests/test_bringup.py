@@ -1,15 +1,13 @@
-"""The supervisor without ROS: a node that finished but does not exit, progress, diagnostics."""
+"""The supervisor without ROS: a node that finished but does not exit, diagnostics."""
 
 from __future__ import annotations
 
-import io
 import os
 import sys
 import time
 
 import pytest
 
-from gra_sil.progress import ProgressLine
 from gra_sil.supervisor import EXIT_GRACE_S, ExitWatchdog, NodeProcess
 
 # Stands in for a node stuck on its way out: it dumps tracebacks on SIGUSR1 as run_node
@@ -71,39 +69,6 @@ def test_a_node_still_running_after_its_final_report_is_stopped_and_named(tmp_pa
         for proc in procs.values():
             proc.popen.kill()
             proc.stop()
-
-
-class _Stream(io.StringIO):
-    def __init__(self, tty: bool) -> None:
-        super().__init__()
-        self._tty = tty
-
-    def isatty(self) -> bool:
-        return self._tty
-
-
-def test_the_progress_line_is_redrawn_on_a_terminal_and_printed_as_lines_elsewhere():
-    term = _Stream(tty=True)
-    line = ProgressLine(every_s=0.0, stream=term)
-    line.status("  running: a/ftc, b/sof")
-    line.status("  running: a/ftc")  # shorter: padded over the longer one
-    line.line("  done")
-    line.close()  # nothing open any more
-    assert term.getvalue() == ("\r  running: a/ftc, b/sof\r  running: a/ftc       "
-                               "\n  done\n")
-    log = _Stream(tty=False)
-    line = ProgressLine(every_s=0.0, plain_every_s=3600.0, stream=log)
-    line.status("first")
-    line.status("too soon")
-    line.line("done")
-    assert log.getvalue() == "first\ndone\n"
-    quiet = _Stream(tty=True)
-    line = ProgressLine(False, stream=quiet)
-    line.status("x")
-    line.line("y")
-    assert quiet.getvalue() == "" and not line.due()
-    with pytest.raises(ValueError, match="every_s"):
-        ProgressLine(every_s=-1.0)
 
 
 def test_diagnostic_values_decode_the_level_of_either_message_form():

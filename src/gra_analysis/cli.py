@@ -35,6 +35,7 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="exit 0 when a truncated bag was analysed from its recovered part")
     p.add_argument("--band", type=float, default=None, metavar="DEG",
                    help="settling band of theta and alpha in degrees (default 0.1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_replay)
     return p
 
@@ -53,7 +54,8 @@ def run_replay(args: argparse.Namespace) -> int:
                 raise MetricError(f"--band: must be > 0 degrees, got {args.band:g}")
             band = math.radians(args.band)
             options = options.with_changes(theta_band=band, alpha_band=band)
-        summary = replay(args.files, args.out, options=options, figures=not args.no_figures)
+        summary = replay(args.files, args.out, options=options, figures=not args.no_figures,
+                         progress=len(args.files) > 1 and not args.quiet)
     except ReplayError as exc:
         if len(exc.failures) > 1:
             for _, why in exc.failures:

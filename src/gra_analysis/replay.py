@@ -22,6 +22,7 @@ from pathlib import Path
 
 from gra_analysis.figures import FigureError, scenario_figures
 from gra_analysis.metrics import MetricError, MetricOptions
+from gra_analysis.progress import Progress
 from gra_analysis.report import (
     Comparison,
     ReportError,
@@ -115,6 +116,7 @@ def replay(
     figures: bool = True,
     drawn: Mapping[str, Mapping[str, Path]] | None = None,
     echo: Callable[[str], None] = print,
+    progress: bool = False,
 ) -> ReplaySummary:
     """Analyse recorded runs and write the reports (see the module docstring).
 
@@ -133,6 +135,9 @@ def replay(
         figures are not drawn again.
     echo : callable
         Receives each line of progress and the tables (default ``print``).
+    progress : bool
+        Show a progress bar (on stderr) over the files read and the scenarios reported; the
+        lines for ``echo`` then go above it.
 
     Raises
     ------
@@ -143,31 +148,47 @@ def replay(
         raise ReplayError("no input files given")
     out = Path(out_dir)
     summary = ReplaySummary(out_dir=out)
-    runs = _read_runs(paths, summary, echo)
+    with Progress(len(paths), "  replay: reading", unit="files", enabled=progress) as bar:
+        runs = _read_runs(paths, summary, _above(bar, echo), bar)
     notes = [f"`{p.name}`: {why}" for p, why in (*summary.truncated, *summary.repeated)]
     notes += [f"`{p.name}` left out: {why}" for p, why in summary.failures]
-    for name, group in group_by_scenario(runs).items():
-        try:
-            comp = compare(group, options)
-        except (MetricError, RunError, ReportError) as exc:
-            for run in group:
-                summary.failures.append((run.path, f"scenario {name}: {exc}"))
-            continue
-        scenario_dir = out / _safe(name)
-        comp.figures = _figures(name, group, scenario_dir, figures, drawn, echo)
-        summary.comparisons[name] = comp
-        summary.reports[name] = write_report(comp, scenario_dir)
-        echo("")
-        echo(summary_table(comp))
-        echo(f"wrote {summary.reports[name]}")
+    groups = group_by_scenario(runs)
+    with Progress(len(groups), "  replay: reports", unit="scenarios", enabled=progress) as bar:
+        for name, group in groups.items():
+            _report(name, group, summary, out, options, figures, drawn, _above(bar, echo))
+            bar.advance()
     if summary.comparisons:
         summary.index = write_index(summary.comparisons, summary.reports, out, notes)
         echo(f"wrote {summary.index}")
     return summary
 
 
+def _above(bar: Progress, echo: Callable[[str], None]) -> Callable[[str], None]:
+    """``echo``, or printing above ``bar`` when ``echo`` prints and the bar is shown."""
+    return bar.print if bar.enabled and echo is print else echo
+
+
+def _report(name: str, group: Sequence[Run], summary: ReplaySummary, out: Path,
+            options: MetricOptions | None, figures: bool,
+            drawn: Mapping[str, Mapping[str, Path]] | None, echo: Callable[[str], None]) -> None:
+    """Compare one scenario's runs, draw its figures and write its report into ``summary``."""
+    try:
+        comp = compare(group, options)
+    except (MetricError, RunError, ReportError) as exc:
+        for run in group:
+            summary.failures.append((run.path, f"scenario {name}: {exc}"))
+        return
+    scenario_dir = out / _safe(name)
+    comp.figures = _figures(name, group, scenario_dir, figures, drawn, echo)
+    summary.comparisons[name] = comp
+    summary.reports[name] = write_report(comp, scenario_dir)
+    echo("")
+    echo(summary_table(comp))
+    echo(f"wrote {summary.reports[name]}")
+
+
 def _read_runs(paths: Sequence[str | Path], summary: ReplaySummary,
-               echo: Callable[[str], None]) -> list[Run]:
+               echo: Callable[[str], None], bar: Progress) -> list[Run]:
     """Every readable run of ``paths``; unreadable and truncated files go into ``summary``.
 
     Raises
@@ -183,7 +204,9 @@ def _read_runs(paths: Sequence[str | Path], summary: ReplaySummary,
         except RunError as exc:
             # Reported by the caller (on stderr for the CLI), not echoed with the progress.
             summary.failures.append((path, str(exc)))
+            bar.advance(failed=1)
             continue
+        bar.advance()
         runs.append(run)
         note = f"; {run.recovery_note}" if run.recovery_note else ""
         echo(f"read {path.name}: scenario {run.scenario_name}, {run.label}, "

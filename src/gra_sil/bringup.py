@@ -26,6 +26,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gra_analysis.progress import Progress
 from gra_contract.lockstep import CLOCK_MODES
 from gra_contract.scenario import (
     CONTROLLERS,
@@ -55,7 +56,6 @@ from gra_ros.realtime import (
 )
 from gra_sil.external import check_external
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
-from gra_sil.progress import ProgressLine
 from gra_sil.supervisor import (
     EXIT_GRACE_S,
     HANG_S,
@@ -177,11 +177,13 @@ def run_graph(opts: RunOptions) -> RunReport:
             log_dir.mkdir(parents=True, exist_ok=True)
             # Built once here rather than in each of the four processes that need them.
             write_models(models_file, scenario, *models)
-            progress = ProgressLine(opts.progress)
-            progress.line(f"gra-sil run: {scenario.name} / {opts.controller}, "
-                          f"ROS_DOMAIN_ID={domain}, bag {bag}")
+            progress = Progress(scenario.n_steps, f"  {scenario.name}/{opts.controller}",
+                                unit="steps", enabled=opts.progress, every_s=0.5,
+                                plain_every_s=5.0, transient=True)
+            progress.print(f"gra-sil run: {scenario.name} / {opts.controller}, "
+                           f"ROS_DOMAIN_ID={domain}, bag {bag}")
             for name in opts.external:
-                progress.line(f"  waiting for the external {name} node: "
+                progress.print(f"  waiting for the external {name} node: "
                               f"{join_command(name, scenario_path, opts, domain)}")
             return Supervisor(plan, ros, progress).run()
     finally:

@@ -17,9 +17,9 @@ from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
+from gra_analysis.progress import Progress
 from gra_contract.scenario import CONTROLLERS, ScenarioError, resolve_scenario_path
 from gra_ros.env import pick_domain_id
-from gra_sil.progress import ProgressLine
 
 CASES: tuple[str, ...] = ("normal", "loe", "lip", "ofc", "midflight")
 
@@ -59,11 +59,9 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
               for case in cases for ctrl in controllers}
     pending = list(bag_of)
     running: list[tuple[str, str, subprocess.Popen, object, float]] = []
-    done = 0
     waiting = {case: set(controllers) for case in cases}
     start = time.monotonic()
-    # Only a terminal shows which runs are going on; a log gets the finished ones.
-    status = ProgressLine(progress, every_s=0.0, plain_every_s=None)
+    status = Progress(len(bag_of), "  reproduce", unit="runs", enabled=progress)
     try:
         while pending or running:
             while pending and len(running) < jobs:
@@ -88,15 +86,14 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
                 if proc.returncode != 0:
                     raise ReproduceError(f"{name} failed (status {proc.returncode}):\n"
                                          f"{err[-3000:]}")
-                done += 1
                 waiting[case].discard(ctrl)
                 if case_done is not None and not waiting[case]:
                     case_done(case, [bag_of[case, c] for c in controllers])
-                status.line(f"  [{done:2d}/{len(bag_of)}] {name:16s} done   elapsed "
-                            f"{time.monotonic() - start:6.1f} s")
-            if running:
-                names = ", ".join(f"{case}/{ctrl}" for case, ctrl, *_ in running)
-                status.status(f"  running: {names}")
+                status.print(f"  [{status.completed + 1:2d}/{len(bag_of)}] {name:16s} done   "
+                             f"elapsed {time.monotonic() - start:6.1f} s")
+                status.advance()
+            names = ", ".join(f"{case}/{ctrl}" for case, ctrl, *_ in running)
+            status.update(status=f"running: {names}" if names else "")
     finally:
         for _case, _ctrl, proc, lease, _t0 in running:
             proc.kill()

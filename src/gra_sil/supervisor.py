@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gra_analysis.progress import Progress
 from gra_contract.diagnostics import diagnostic_values
 from gra_contract.scenario import FaultEvent, Scenario
 from gra_contract.topics import DIAGNOSTICS_TOPIC, END_TOPIC, INJECT_SERVICE, NODES
@@ -81,7 +82,6 @@ from gra_sil.endings import (
     stop_processes,
 )
 from gra_sil.external import ExternalNodes
-from gra_sil.progress import ProgressLine
 
 __all__ = [
     "EXIT_GRACE_S", "HANG_S", "RECORDER", "ExitWatchdog", "GraphError", "GraphPlan",
@@ -236,7 +236,7 @@ class Supervisor:
     plan : GraphPlan
     ros : RosClient
         The bringup's own participant, on the run's domain.
-    progress : ProgressLine, optional
+    progress : Progress, optional
         Where progress goes; default none.
     """
 
@@ -244,10 +244,10 @@ class Supervisor:
     guard = staticmethod(StopSignals.guard)
 
     def __init__(self, plan: GraphPlan, ros: RosClient,
-                 progress: ProgressLine | None = None) -> None:
+                 progress: Progress | None = None) -> None:
         self.plan = plan
         self.ros = ros
-        self.progress = progress if progress is not None else ProgressLine(False)
+        self.progress = progress if progress is not None else Progress(None, "", enabled=False)
         self.procs: dict[str, NodeProcess] = {}
         #: The latest ``/diagnostics`` values of each node (``gra/`` prefix removed).
         self.diagnostics: dict[str, dict[str, str]] = {}
@@ -480,7 +480,7 @@ class Supervisor:
         """The report, after the closing progress line and any warnings (on stderr)."""
         sc, wall = self.plan.scenario, self.wall_time
         if self.progress.enabled:
-            self.progress.line(f"  done: {sc.n_steps} steps in {wall:.2f} s "
+            self.progress.print(f"  done: {sc.n_steps} steps in {wall:.2f} s "
                                f"({sc.n_steps / wall:,.0f} steps/s, real-time factor "
                                f"{sc.duration / wall:.2f})")
         warnings = list(self.watchdog.warnings)
@@ -523,8 +523,7 @@ class Supervisor:
             step = int(self.diagnostics.get("plant", {}).get("step", "0"))
             sim_t = step * sc.dt
             rtf = sim_t / (now - self.started_at) if now > self.started_at else 0.0
-            self.progress.status(f"  t = {sim_t:6.2f} / {sc.duration:g} s   real-time factor "
-                                 f"{rtf:5.2f}   step {step}/{sc.n_steps}")
+            self.progress.update(step, status=f"t = {sim_t:.2f} s, real-time factor {rtf:.2f}")
 
     def _done(self, name: str) -> bool:
         """Whether node ``name`` has finished: its process exited with 0 (or was stopped by
