@@ -282,7 +282,8 @@ class GraNode(Node):
         if not self.models_file:
             raise NodeSetupError(
                 "parameter models: empty; start the node through `gra-sil run` or `gra-sil node`, "
-                "which build the run's models file")
+                "which build the run's models file, or write one with `gra-sil node "
+                f"{self.role} --scenario S --write-models FILE` and pass -p models:=FILE")
         return load_models(self.models_file, self.scenario)
 
     def _refuse_changes(self, params: list[Parameter]) -> SetParametersResult:

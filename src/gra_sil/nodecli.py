@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -62,6 +63,9 @@ def add_node_parser(sub: Any) -> None:
     p.add_argument("--rt-priority", type=int, metavar="N",
                    help="SCHED_FIFO priority, 1-90 (default: the bringup's; 0: normal)")
     p.add_argument("--cpus", default="", metavar="LIST", help="CPUs the node may use")
+    p.add_argument("--write-models", metavar="FILE.npz",
+                   help="only write the run's models file and print the `ros2 run` command "
+                        "that starts this node with it (for a colcon workspace)")
     p.set_defaults(func=run_node_command)
 
 
@@ -91,7 +95,7 @@ def run_node_command(args: argparse.Namespace) -> int:
                       rate=args.rate, duration=args.duration, rt_priority=args.rt_priority,
                       cpus=args.cpus, inject_service=not args.no_inject_service)
     check_options(opts)
-    if args.name in STAY_WITH_BRINGUP:  # a second time master would corrupt the run
+    if args.name in STAY_WITH_BRINGUP and not args.write_models:  # two time masters: corrupt
         raise ValueError(f"the {args.name} cannot run on its own: "
                          f"{STAY_WITH_BRINGUP[args.name]} (`gra-sil run`)")
     if args.no_inject_service and args.name != "faults":
@@ -103,7 +107,10 @@ def run_node_command(args: argparse.Namespace) -> int:
         schedule_faults(FaultRuntime(scenario), scenario)
     folder = None
     try:
-        if args.models:
+        if args.write_models:
+            models = checked_models(scenario)
+            models_file = write_models(Path(args.write_models), scenario, *models)
+        elif args.models:
             models_file = Path(args.models)
             if not models_file.is_file():
                 raise ValueError(f"--models: no file {args.models!r}")
@@ -117,6 +124,9 @@ def run_node_command(args: argparse.Namespace) -> int:
         priority = choose_priority(opts.rt_priority, opts.clock, "gra-sil node")
         cmd = node_command(args.name, scenario_path, opts, scenario, None, models_file,
                             priority)
+        if args.write_models:
+            print(shlex.join(ros2_run_command(args.name, cmd)))
+            return 0
         env = child_env(domain, args.discovery_range)
         print(f"gra-sil node: {args.name} of {scenario.name}/{opts.controller} on "
               f"ROS_DOMAIN_ID={domain} (discovery {args.discovery_range}), waiting for the "
@@ -125,6 +135,15 @@ def run_node_command(args: argparse.Namespace) -> int:
     finally:
         if folder is not None:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def ros2_run_command(name: str, cmd: list[str]) -> list[str]:
+    """``cmd`` (``python -m gra_<pkg>.node --ros-args ...``) as ``ros2 run`` would start it
+    from a colcon workspace: the package's console entry point ``<name>_node``."""
+    from gra_sil.bringup import MODULES
+
+    package = MODULES[name].split(".")[0]
+    return ["ros2", "run", package, f"{name}_node", *cmd[cmd.index("--ros-args"):]]
 
 
 def _node_domain(given: int | None) -> int:

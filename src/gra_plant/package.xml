@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>gra_plant</name>
+  <version>0.1.0</version>
+  <description>The linear aeroelastic aircraft of the gra-sil bench and its ROS 2 node: beam, strip and RFA builder, gusts, sensor noise.</description>
+  <maintainer email="gra-sil@example.invalid">gra-sil maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>gra_contract</exec_depend>
+  <exec_depend>gra_design</exec_depend>
+  <exec_depend>gra_ros</exec_depend>
+  <exec_depend>gra_bag</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
