@@ -6,6 +6,13 @@ faults -> plant), with the nodes' executor, QoS and raw-bytes form: the best a u
 from rclpy for this exchange.  Then the gra-sil lockstep graph (five processes plus the
 recorder, every topic recorded) on the LIP case with FTC.
 
+Second baseline, the transport's share: the same ring carrying the graph's message pattern,
+each node publishing as many messages per cycle as its graph node does per step (12 in all:
+the plant's five with ``/clock``, the observer's three, the controller's and the faults' two)
+and a fifth process taking every one, as the recorder does.  It does no computation, so the
+graph's ratio to it is what the nodes' own work costs; its ratio to the bare ring is what
+recording every topic over DDS costs.
+
 Figures:
 * steady-state steps/s: the steps of a long run minus a short run, over the difference of their
   stepping times, against the ring's cycles/s;
@@ -33,16 +40,38 @@ from table import emit
 HERE = Path(__file__).resolve().parent
 
 
-def ring(cycles: int, priority: int, count: int = 4) -> tuple[float, float]:
-    """The bare ring's cycles/s and its whole wall time (spawn to exit), its nodes scheduled
-    as the graph's (SCHED_FIFO ``priority``, 0: normal)."""
+#: The lockstep chain, in the order a step passes through it.
+CHAIN: tuple[str, ...] = ("plant", "observer", "controller", "faults")
+
+
+def graph_pattern() -> list[int]:
+    """Per ring node (in :data:`CHAIN` order), how many messages the graph node publishes per
+    step besides the one the next node waits for: its other data topics, and the plant's
+    ``/clock``."""
+    from gra_contract.topics import published_by
+
+    return [len(published_by(name)) - 1 + (name == "plant") for name in CHAIN]
+
+
+def ring(cycles: int, priority: int, extras: list[int] | None = None) -> tuple[float, float]:
+    """The ring's cycles/s and its whole wall time (spawn to exit), its nodes scheduled as the
+    graph's (SCHED_FIFO ``priority``, 0: normal).  With ``extras``, each node also publishes
+    that many more messages per cycle and a fifth process takes every message (the graph's
+    message pattern, the recorder's part included)."""
+    count = len(CHAIN)
     with pick_domain_id() as lease:
         env = isolated_env(int(lease))
         env["OPENBLAS_NUM_THREADS"] = "1"
         start = time.perf_counter()
-        procs = [
-            subprocess.Popen([sys.executable, str(HERE / "ring_node.py"), str(i), str(count),
-                              str(cycles), "120", str(priority)],
+        node = [sys.executable, str(HERE / "ring_node.py")]
+        procs = []
+        if extras:
+            procs.append(subprocess.Popen([*node, "tap", str(count),
+                                           ",".join(map(str, extras)), "120", str(priority)],
+                                          env=env, stdout=subprocess.DEVNULL))
+        procs += [
+            subprocess.Popen([*node, str(i), str(count), str(cycles), "120", str(priority),
+                              str(extras[i] if extras else 0)],
                              env=env, stdout=subprocess.PIPE, text=True)
             for i in reversed(range(count))
         ]
@@ -116,7 +145,10 @@ def main() -> int:
         ap.error("need 0 < --short < --long")
     from gra_sil.bringup import choose_priority
 
-    ring_rate, ring_wall = ring(args.cycles, choose_priority(None, "lockstep"))
+    priority = choose_priority(None, "lockstep")
+    ring_rate, ring_wall = ring(args.cycles, priority)
+    pattern = graph_pattern()
+    pattern_rate, _ = ring(args.cycles, priority, pattern)
     n_s, w_s = graph_run(args.short, args.controller)
     n_l, w_l = graph_run(args.long, args.controller)
     steady = (n_l - n_s) / (w_l - w_s)
@@ -125,8 +157,13 @@ def main() -> int:
           f"{ring_overhead:.2f} s")
     print(f"lockstep graph, steady    : {steady:8.0f} steps/s ({args.long:g} s run minus "
           f"{args.short:g} s run, LIP/{args.controller})")
+    print(f"ring, graph's messages    : {pattern_rate:8.0f} cycles/s ({sum(pattern) + 4} "
+          f"messages per cycle, {pattern} extra per node, all taken by a fifth process)")
     emit("lockstep graph", f"steady state, LIP/{args.controller}", steady, "steps/s",
          "bare 4-process ring", ring_rate)
+    emit("lockstep graph", f"steady state, LIP/{args.controller}", steady, "steps/s",
+         "ring with the graph's messages and a recorder's subscriptions", pattern_rate,
+         note="the same transport work per step, no computation")
     wall, to_step0, to_exit = cli_timeline(args.short)
     print(f"gra-sil run, {args.short:g} s     : wall {wall:.2f} s in all, step 0 after "
           f"{to_step0:.2f} s, exit {to_exit:.2f} s after the last step")
