@@ -14,6 +14,10 @@ differ from column to column.  The reported error is the weighted relative RMS e
 drop ``A1`` and ``A2``: the builder does so for the control-surface and gust columns (their
 apparent-mass terms would need input derivatives) and drops ``A2`` on the plunge-rate column.
 
+:func:`fit_roger_lags` is the same fit with several lag roots
+(``... + sum_l E_l ik / (ik + b_l)``, the Nastran/DLM builder's four); :func:`fit_roger` is its
+one-lag case, with the same arithmetic.
+
 In the time domain the lag term is ``A3 (xi - lambda)`` with
 ``lambda' = (b V / b_ref)(xi - lambda)`` driven by the coordinate itself, never by its
 derivative.
@@ -67,7 +71,7 @@ def reduced_lag(value: float, kind: str, V: float, b_ref: float) -> float:
 
 def fit_roger(k: np.ndarray, Q: np.ndarray, lag: float, use_a1: np.ndarray,
               use_a2: np.ndarray) -> RogerFit:
-    """Least-squares Roger fit with ``A0 = Q(0)``.
+    """Least-squares Roger fit with ``A0 = Q(0)`` and one lag.
 
     Parameters
     ----------
@@ -80,24 +84,64 @@ def fit_roger(k: np.ndarray, Q: np.ndarray, lag: float, use_a1: np.ndarray,
     use_a1, use_a2 : ndarray of bool (n_cols,)
         Which columns keep the ``(ik)`` and ``(ik)^2`` terms.
     """
+    fit = fit_roger_lags(k, Q, (lag,), use_a1, use_a2)
+    return RogerFit(fit.A0, fit.A1, fit.A2, fit.lag_terms[0], float(lag), fit.column_error,
+                    fit.error)
+
+
+@dataclass(frozen=True)
+class RogerFitLags:
+    """Roger coefficients with several lags: ``A0 + A1 p + A2 p^2 + sum_l E_l p/(p + b_l)``."""
+
+    A0: np.ndarray
+    A1: np.ndarray
+    A2: np.ndarray
+    lag_terms: np.ndarray        # (n_lags, n_rows, n_cols)
+    lags: tuple[float, ...]      # reduced lag roots b_l
+    column_error: np.ndarray
+    error: float
+
+    def evaluate(self, k: np.ndarray) -> np.ndarray:
+        """The fitted ``Q(ik)`` at reduced frequencies ``k`` (n_k, n_rows, n_cols)."""
+        p = 1j * np.asarray(k, dtype=float)[:, None, None]
+        out = self.A0 + self.A1 * p + self.A2 * p**2
+        for b, E in zip(self.lags, self.lag_terms, strict=True):
+            out = out + E * p / (p + b)
+        return out
+
+
+def fit_roger_lags(k: np.ndarray, Q: np.ndarray, lags: tuple[float, ...],
+                   use_a1: np.ndarray, use_a2: np.ndarray) -> RogerFitLags:
+    """Least-squares Roger fit with ``A0 = Q(0)`` and the lag roots ``lags`` (module docstring).
+
+    Raises
+    ------
+    RfaError
+        Naming the bad ``k``, ``Q`` shape or lag root.
+    """
     k = np.asarray(k, dtype=float)
     Q = np.asarray(Q)
     if k.ndim != 1 or k.size < 3 or k[0] != 0.0 or np.any(np.diff(k) <= 0):
         raise RfaError(f"k must be increasing, start at 0 and have >= 3 values, got {k}")
     if Q.ndim != 3 or Q.shape[0] != k.size:
         raise RfaError(f"Q must have shape (n_k={k.size}, rows, cols), got {Q.shape}")
-    if not (np.isfinite(lag) and lag > 0):
-        raise RfaError(f"lag must be positive, got {lag!r}")
+    if not lags:
+        raise RfaError("need at least one lag root")
+    for lag in lags:
+        if not (np.isfinite(lag) and lag > 0):
+            raise RfaError(f"lag must be positive, got {lag!r}")
     n_rows, n_cols = Q.shape[1:]
     use_a1 = np.broadcast_to(np.asarray(use_a1, dtype=bool), (n_cols,))
     use_a2 = np.broadcast_to(np.asarray(use_a2, dtype=bool), (n_cols,))
-    A = [np.zeros((n_rows, n_cols)) for _ in range(4)]
+    n_terms = 3 + len(lags)
+    A = [np.zeros((n_rows, n_cols)) for _ in range(n_terms)]
     A[0] = Q[0].real.copy()
     p = 1j * k
-    basis_all = [p, p**2, p / (p + lag)]
+    basis_all = [p, p**2] + [p / (p + lag) for lag in lags]
     col_err = np.zeros(n_cols)
     for j in range(n_cols):
-        terms = [t for t, on in zip((1, 2, 3), (use_a1[j], use_a2[j], True), strict=True) if on]
+        flags = (use_a1[j], use_a2[j]) + (True,) * len(lags)
+        terms = [t for t, on in zip(range(1, n_terms), flags, strict=True) if on]
         Phi = np.column_stack([basis_all[t - 1] for t in terms])
         rhs = Q[:, :, j] - A[0][:, j][None, :]
         mag = np.linalg.norm(Q[:, :, j], axis=1)
@@ -113,7 +157,8 @@ def fit_roger(k: np.ndarray, Q: np.ndarray, lag: float, use_a1: np.ndarray,
         col_err[j] = float(np.sqrt(np.mean((np.linalg.norm(fit - Q[:, :, j], axis=1) * wk)
                                            ** 2)))
     err = float(np.sqrt(np.mean(col_err**2)))
-    return RogerFit(A[0], A[1], A[2], A[3], float(lag), col_err, err)
+    return RogerFitLags(A[0], A[1], A[2], np.array(A[3:]), tuple(float(b) for b in lags),
+                        col_err, err)
 
 
 def reduced_frequencies(k_max: float, n_k: int) -> np.ndarray:

@@ -48,7 +48,17 @@ def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
         return model, model
     from gra_plant.builder import build_model
     from gra_plant.config import load_aircraft_config
+    from gra_plant.fe_config import is_model_description
 
+    if scenario.plant_config and is_model_description(scenario.plant_config):
+        # a Nastran/DLM model description (models/dc3.yaml): its own builder, no perturbations
+        if scenario.perturb:
+            raise ScenarioError("plant.perturb: the Nastran/DLM builder has no parameters to "
+                                f"perturb ({scenario.plant_config})")
+        from gra_plant.fe_builder import build_fe_model
+
+        model = build_fe_model(scenario.plant_config)
+        return model, model
     config = load_aircraft_config(scenario.plant_config)
     nominal = build_model(config)
     if not scenario.perturb:
