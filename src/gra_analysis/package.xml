@@ -10,6 +10,7 @@
   <exec_depend>gra_contract</exec_depend>
   <exec_depend>gra_design</exec_depend>
   <exec_depend>gra_bag</exec_depend>
+  <exec_depend>gra_foxglove</exec_depend>
   <exec_depend>gra_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -15,6 +15,11 @@ subscriber has acknowledged everything.
 The player joins an isolated domain through :func:`gra_ros.client.ros_client`: the given id,
 else ``$ROS_DOMAIN_ID``, else a free leased one, which it prints so other processes can join.
 
+With ``foxglove`` (``--foxglove [HOST:]PORT``) there is no DDS at all: the same messages, at
+the same timing, go from the file to a Foxglove WebSocket server
+(:class:`gra_foxglove.server.ViewerServer`, the one a live run's bridge uses), on the bag's
+own channels and schemas; playback starts once a viewer has subscribed (``wait_for``).
+
 Only :func:`play` imports rclpy.  The bag is read by the bag layer's one reader
 (:func:`gra_bag.index_bag` for :func:`scan_bag`, :func:`gra_bag.iter_messages` for the payloads,
 every complete chunk of a truncated file included); the timing (:class:`Pacer`) is plain Python.
@@ -26,11 +31,12 @@ import importlib
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gra_analysis.progress import Progress
 from gra_bag import BagError, BagIndex, index_bag, iter_messages, normalise_type
 from gra_bag.mcap_format import MESSAGE_ENCODING
 from gra_contract.qos import QosSpec
@@ -61,6 +67,10 @@ class PlayOptions:
     wait_timeout: float = 30.0
     ack_timeout: float = 30.0
     progress: bool = False
+    #: ``[HOST:]PORT``: serve to Foxglove viewers instead of publishing on DDS.
+    foxglove: str | None = None
+    #: With ``foxglove``: a bag whose loads are served beside the played ones, step for step.
+    foxglove_reference: str | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.rate, int | float) and math.isfinite(self.rate) and self.rate >= 0):
@@ -75,6 +85,11 @@ class PlayOptions:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlayError(f"--{name.replace('_', '-')} must be > 0 s, got {_num(value)}")
+        if self.foxglove is None and self.foxglove_reference is not None:
+            raise PlayError("--foxglove-reference: only with --foxglove [HOST:]PORT")
+        if self.foxglove is not None and self.domain_id is not None:
+            raise PlayError("--domain: play --foxglove serves the bag without DDS, on no ROS "
+                            "domain; leave out --domain")
 
 
 def _num(value: object) -> str:
@@ -94,6 +109,8 @@ class PlayResult:
     truncated: bool = False
     #: Topics left out because they are not CDR-encoded (topic -> its encoding).
     skipped: dict[str, str] = field(default_factory=dict)
+    #: Where the bag was served to Foxglove viewers (empty: on DDS).
+    url: str = ""
 
     @property
     def total(self) -> int:
@@ -102,7 +119,8 @@ class PlayResult:
     def describe(self) -> str:
         speed = f", {self.sim_span / self.wall_time:.2f}x real time" if self.wall_time > 0 else ""
         head = (f"played {self.total:,} messages of {len(self.published)} topics from "
-                f"{self.bag.name} on ROS_DOMAIN_ID={self.domain_id}: {self.sim_span:.3f} s of "
+                f"{self.bag.name} on {self.url or f'ROS_DOMAIN_ID={self.domain_id}'}: "
+                f"{self.sim_span:.3f} s of "
                 f"recorded time in {self.wall_time:.3f} s{speed}")
         note = " (bag truncated: played what was recovered)" if self.truncated else ""
         if self.skipped:
@@ -258,14 +276,12 @@ def play(opts: PlayOptions) -> PlayResult:
         do not appear within ``wait_timeout`` or acknowledgements that do not arrive within
         ``ack_timeout``.
     """
+    if opts.foxglove is not None:
+        return _serve(opts)
     from gra_ros.client import ros_client
     from gra_ros.env import DomainError
 
-    path = Path(opts.bag)
-    index = scan_bag(path)
-    topics, skipped = _cdr_only(index, select_topics(index, opts.topics), bool(opts.topics))
-    if not topics:
-        raise PlayError(f"{path.name}: no messages to play")
+    path, index, topics, skipped = _chosen(opts)
     classes = {t: _message_class(index.types[t]) for t in topics}
     try:
         with ros_client(opts.domain_id, "gra_player") as ros:
@@ -276,21 +292,105 @@ def play(opts: PlayOptions) -> PlayResult:
                 print(f"gra-sil play: {path.name} on ROS_DOMAIN_ID={ros.domain_id}: waiting for "
                       f"{opts.wait_for} subscriber(s) on each of {len(pubs)} topics", flush=True)
             _wait_for_subscribers(pubs, opts.wait_for, opts.wait_timeout)
-            _send(opts, index, pubs, result)
+            _send(opts, index, pubs,
+                  lambda topic, data, _log_ns: _publish(pubs[topic], data, topic), result)
             _wait_for_acks(pubs, opts.ack_timeout)
     except DomainError as exc:
         raise PlayError(str(exc)) from None
     return result
 
 
-def _send(opts: PlayOptions, index: BagIndex, pubs: dict[str, Any], result: PlayResult) -> None:
-    """Publish the chosen topics' messages from ``opts.start`` on, paced, counting them."""
+def _chosen(opts: PlayOptions) -> tuple[Path, BagIndex, list[str], dict[str, str]]:
+    """The bag, its index, the CDR topics to play and the skipped ones.
+
+    Raises
+    ------
+    PlayError
+        If the bag cannot be read, a topic is unknown or not CDR, or nothing is left to play.
+    """
+    path = Path(opts.bag)
+    index = scan_bag(path)
+    topics, skipped = _cdr_only(index, select_topics(index, opts.topics), bool(opts.topics))
+    if not topics:
+        raise PlayError(f"{path.name}: no messages to play")
+    return path, index, topics, skipped
+
+
+def _serve(opts: PlayOptions) -> PlayResult:
+    """Serve the bag to Foxglove viewers on ``opts.foxglove``, paced as on DDS; no DDS.
+
+    Playback starts once ``opts.wait_for`` viewers have subscribed to a channel (then a
+    moment more, for the rest of their subscriptions); after the last message the server
+    stays up :data:`FOXGLOVE_LINGER_S`, so the viewers' queues drain before it closes.
+
+    Raises
+    ------
+    PlayError
+        As :func:`play`, and for a bad address or one the server cannot listen on.
+    """
+    from gra_foxglove.server import (
+        ReferenceLoads,
+        ViewerError,
+        ViewerServer,
+        bag_channels,
+        parse_address,
+    )
+
+    path, index, topics, skipped = _chosen(opts)
+    try:
+        host, port = parse_address(opts.foxglove)
+        specs = [s for s in bag_channels(path)[0] if s.topic in topics]
+        reference = (ReferenceLoads(opts.foxglove_reference)
+                     if opts.foxglove_reference is not None else None)
+        server = ViewerServer(specs, host, port, name=f"gra-sil play {path.name}",
+                              reference=reference)
+    except ViewerError as exc:
+        raise PlayError(str(exc)) from None
+    try:
+        result = PlayResult(bag=path, domain_id=-1, truncated=index.truncated, skipped=skipped,
+                            url=server.url)
+        if opts.progress:
+            print(f"gra-sil play: serving {path.name} on {server.url} (Foxglove or Lichtblick: "
+                  f"open a Foxglove WebSocket connection); waiting for {opts.wait_for} "
+                  f"viewer(s) to subscribe", flush=True)
+        _wait_for_viewers(server, opts.wait_for, opts.wait_timeout)
+        _send(opts, index, {t: None for t in topics if t in server.channels}, server.log,
+              result)
+        time.sleep(FOXGLOVE_LINGER_S)
+    finally:
+        server.stop()
+    return result
+
+
+#: Seconds ``play --foxglove`` keeps serving after the last message.
+FOXGLOVE_LINGER_S = 1.0
+
+
+def _wait_for_viewers(server: Any, wanted: int, timeout: float) -> None:
+    """Until ``wanted`` subscriptions are in (0: at once), and 0.5 s more for the rest."""
+    if wanted == 0:
+        return
+    deadline = time.monotonic() + timeout
+    while server.subscribes < wanted:
+        if time.monotonic() > deadline:
+            raise PlayError(f"no viewer subscribed to {server.url} within {timeout:g} s; open "
+                            "a Foxglove WebSocket connection to it, raise --wait-timeout, or "
+                            "pass --wait-for 0")
+        time.sleep(0.02)
+    time.sleep(0.5)
+
+
+def _send(opts: PlayOptions, index: BagIndex, pubs: dict[str, Any],
+          emit: Callable[[str, bytes, int], None], result: PlayResult) -> None:
+    """Send the chosen topics' messages (``emit(topic, payload, log_ns)``) from
+    ``opts.start`` on, paced, counting them."""
     result.published = dict.fromkeys(pubs, 0)
     first_ns = index.first_ns or 0
     start_ns = first_ns + int(round(opts.start * 1e9))
     pacer = Pacer(opts.rate)
     wall0 = None
-    last_note = time.monotonic()
+    total = sum(index.counts.get(t, 0) for t in pubs) if opts.start <= 0 else None
+    bar = Progress(total, "  play", unit="messages", enabled=opts.progress, plain_every_s=5.0)
     try:
         for topic, log_ns, data in iter_messages(opts.bag, tuple(pubs)):
             if log_ns < start_ns:
@@ -301,14 +401,15 @@ def _send(opts: PlayOptions, index: BagIndex, pubs: dict[str, Any], result: Play
             delay = wall0 + offset - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            _publish(pubs[topic], data, topic)
+            emit(topic, data, log_ns)
             result.published[topic] += 1
-            if opts.progress and time.monotonic() - last_note > 1.0:
-                last_note = time.monotonic()
-                print(f"gra-sil play: t = {(pacer.last_ns - first_ns) * 1e-9:.3f} s, "
-                      f"{result.total:,} messages", flush=True)
+            if bar.due():
+                bar.update(result.total, status=f"t = {(pacer.last_ns - first_ns) * 1e-9:.2f} s")
     except BagError as exc:
         raise PlayError(str(exc)) from None
+    finally:
+        bar.update(result.total)
+        bar.close()
     result.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
     result.sim_span = pacer.span
 

@@ -11,6 +11,7 @@
   <exec_depend>gra_design</exec_depend>
   <exec_depend>gra_ros</exec_depend>
   <exec_depend>gra_bag</exec_depend>
+  <exec_depend>gra_foxglove</exec_depend>
   <exec_depend>gra_plant</exec_depend>
   <exec_depend>gra_faults</exec_depend>
   <exec_depend>gra_observer</exec_depend>
