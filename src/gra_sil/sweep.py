@@ -4,7 +4,10 @@ For each gust gradient H the Table 2 flight condition meets the CS-25 '1-cosine'
 gradient (U_ds = U_ref F_g (H/107)^(1/6), at 8000 m), and each controller flies it in the
 monolithic loop (the same arithmetic as the graph, without the process overhead, since a sweep
 is many short runs).  The result is the load envelope: peak |RBM| and |RTM| per H and
-controller, and the worst case.
+controller, and the worst case.  The sweep is a preset of a campaign (:func:`sweep_spec`, run
+by :mod:`gra_sil.campaign` on Dask): the peaks are the campaign's ``rbm_peak`` and ``rtm_peak``,
+the increments from the trimmed start, which for a gust starting at t = 1 s are the loads
+themselves.
 
 F_g comes from public E190-class masses (MTOW 51.8 t, MLW 44.0 t, MZFW 40.9 t, Z_mo 12 497 m):
 0.81 at sea level, 0.93 at 8000 m, where it also explains the paper's w_g0 = 12.845 m/s at
@@ -13,12 +16,14 @@ H = L_g/2 with ISA density.
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from gra_contract.scenario import CONTROLLERS, Scenario, ScenarioError, load_scenario
+from gra_contract.scenario import CONTROLLERS, Scenario, ScenarioError
 
 #: Public E190-class masses (kg) and maximum operating altitude (m) for F_g.
 CLASS_MASSES = {"mtow": 51800.0, "mlw": 44000.0, "mzfw": 40900.0, "zmo": 12497.0}
@@ -37,46 +42,76 @@ class SweepResult:
         return c, float(self.gradients[i]), float(self.peaks[c][load][i])
 
 
+#: The CS-25.341(a) range of gust gradients (m).
+H_RANGE = (9.0, 107.0)
+
+
 def parse_range(text: str) -> np.ndarray:
     """``"9:107:10"`` -> 9, 19, ..., 99, 107 (the end is always included)."""
+    from gra_sil.campaign.axes import inclusive_range
+
     try:
         parts = [float(p) for p in text.split(":")]
     except ValueError:
         raise ScenarioError(f"--H: expected START:STOP:STEP in metres, got {text!r}") from None
     if len(parts) == 1:
-        return np.array(parts)
-    if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
+        values = np.array(parts)
+    elif len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
         raise ScenarioError(f"--H: expected START:STOP:STEP with STEP > 0, got {text!r}")
-    start, stop, step = parts
-    values = list(np.arange(start, stop + 1e-9, step))
-    if values[-1] < stop - 1e-9:
-        values.append(stop)
-    return np.array(values)
+    else:
+        values = np.array(inclusive_range(*parts))
+    outside = values[(values < H_RANGE[0]) | (values > H_RANGE[1])]
+    if outside.size:
+        raise ScenarioError(f"--H: CS-25 gust gradients lie in [{H_RANGE[0]:g}, "
+                            f"{H_RANGE[1]:g}] m, got {outside[0]:g} in {text!r}")
+    return values
 
 
 def gust_scenario(base: Scenario, H: float, t_start: float = 1.0) -> Scenario:
     """``base`` with its gust replaced by the CS-25 tuned gust of gradient ``H``."""
-    gust = {"kind": "cs25", "H": float(H), "altitude": 8000.0, "t_start": t_start,
-            **CLASS_MASSES}
-    return base.with_overrides(gust=gust, name=f"{base.name}-H{H:g}")
+    return base.with_overrides(gust=sweep_gust(t_start) | {"H": float(H)},
+                               name=f"{base.name}-H{H:g}")
+
+
+def sweep_gust(t_start: float = 1.0) -> dict[str, Any]:
+    """The sweep's gust without its gradient: CS-25 at 8000 m, F_g from :data:`CLASS_MASSES`."""
+    return {"kind": "cs25", "altitude": 8000.0, "t_start": t_start, **CLASS_MASSES}
+
+
+def sweep_spec(gradients: np.ndarray, controllers: tuple[str, ...] = CONTROLLERS,
+               base: str = "normal", duration: float = 6.0) -> dict[str, Any]:
+    """The campaign spec of a sweep (what ``bringup/campaigns/cs25-envelope.yaml`` holds for
+    the default gradients): the base scenario's gust replaced by the CS-25 tuned gust, one
+    case per gradient, each flown by every controller through the loop."""
+    return {"name": "cs25-sweep", "base": str(base), "duration": float(duration),
+            "controllers": list(controllers), "through": "loop", "gust": sweep_gust(),
+            "axes": {"gust.H": [float(h) for h in gradients]}}
 
 
 def sweep(gradients: np.ndarray, controllers: tuple[str, ...] = CONTROLLERS,
-          base: str = "normal", duration: float = 6.0) -> SweepResult:
-    """Run every (H, controller) pair; see the module docstring."""
-    from gra_plant.runtime import plant_models
-    from gra_sil.loop import run
+          base: str = "normal", duration: float = 6.0, *, out: Path | None = None,
+          workers: int | None = None, scheduler: str | None = None,
+          progress: bool = False) -> SweepResult:
+    """Run every (H, controller) pair as a campaign (:mod:`gra_sil.campaign`); see the module
+    docstring.  ``out``: keep the campaign's results and report there (default: a temporary
+    folder); ``workers``, ``scheduler``: as ``gra-sil campaign``."""
+    from gra_sil.campaign.engine import run_campaign
+    from gra_sil.campaign.results import read_results
+    from gra_sil.campaign.spec import parse_spec
 
-    sc0 = load_scenario(base).with_overrides(duration=duration)
-    models = plant_models(sc0)
-    peaks = {c: {"rbm": np.zeros(len(gradients)), "rtm": np.zeros(len(gradients))}
-             for c in controllers}
-    for i, H in enumerate(gradients):
-        sc = gust_scenario(sc0, H)
-        for c in controllers:
-            r = run(sc, c, models=models)
-            peaks[c]["rbm"][i] = np.abs(r.column("plant/loads", "rbm")).max()
-            peaks[c]["rtm"][i] = np.abs(r.column("plant/loads", "rtm")).max()
+    campaign = parse_spec(sweep_spec(gradients, controllers, base, duration))
+    with tempfile.TemporaryDirectory(prefix="gra-sweep-") as tmp:
+        folder = Path(out) if out is not None else Path(tmp)
+        run_campaign(campaign, folder, workers=workers, scheduler=scheduler,
+                     progress=progress, report=out is not None, resume=out is not None)
+        _, rows = read_results(folder / "results.parquet")
+    failed = [r for r in rows if r.get("status") != "ok"]
+    if failed:
+        raise ScenarioError(f"sweep: run {failed[0]['run']} ({failed[0]['controller']}, "
+                            f"H = {failed[0]['gust.H']:g} m) failed: {failed[0]['error']}")
+    by_run = {(float(r["gust.H"]), r["controller"]): r for r in rows}
+    peaks = {c: {load: np.array([by_run[(float(H), c)][f"{load}_peak"] for H in gradients])
+                 for load in ("rbm", "rtm")} for c in controllers}
     return SweepResult(np.asarray(gradients, dtype=float), peaks)
 
 
