@@ -14,12 +14,6 @@ from gra_plant.runtime import plant_models
 from gra_sil.loop import run
 
 CASES = ("normal", "loe", "lip", "ofc", "midflight")
-OFC_XFAIL = pytest.mark.xfail(
-    strict=True,
-    reason="does not hold on our model (measured: FTC 61.7 vs SOF 33.8 kN*m half peak-to-peak "
-    "after 3 s): the fault estimator's random-walk model cannot track a 7 Hz solid OFC, and "
-    "cancelling it with ria would need ~4 deg at 7 Hz, beyond the 80 deg/s rate limit",
-)
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +58,9 @@ def test_ofc_ftc_lower_peak_rbm_than_sof(runs):
     acc.check_ofc_peak(out["ofc", "ftc"], out["ofc", "sof"])
 
 
-@OFC_XFAIL
 def test_ofc_ftc_rbm_oscillation_after_the_gust_no_larger_than_sof(runs):
+    # Holds since the diagnosis identifies the oscillation and the FTC counters it with the
+    # elevator (gra_controller.ofc_counter); before, FTC 61.7 vs SOF 33.8 kN*m.
     out, _ = runs
     acc.check_ofc_oscillation(out["ofc", "ftc"], out["ofc", "sof"])
 

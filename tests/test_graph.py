@@ -277,7 +277,20 @@ def test_section5_claims_hold_in_the_recorded_bags(section5_bags, bag_runs):
     acc.check_not_higher(r["midflight", "ftc"], r["midflight", "sof"], "mid-flight")
 
 
-@pytest.mark.xfail(strict=True, reason="as in test_acceptance_loop: does not hold on our model")
 def test_ofc_oscillation_claim_from_the_bags(bag_runs):
     acc.check_ofc_oscillation(bag_runs["ofc", "ftc"], bag_runs["ofc", "sof"])
 
+
+
+def test_diagnosis_recorded_with_its_labels_and_identifies_the_ofc(section5_bags):
+    """``/gra/observer/diagnosis`` is in the bag with self-describing labels, and in the
+    Section 5.4 run it names roa's solid OFC with its amplitude and frequency."""
+    from gra_contract.topics import OBSERVER_DIAGNOSIS
+
+    diag = read_bag(section5_bags["ofc", "ftc"]).arrays[OBSERVER_DIAGNOSIS.name]
+    assert tuple(diag.fields) == OBSERVER_DIAGNOSIS.columns()
+    fault = load_scenario("ofc").faults[0]
+    assert diag.column("roa_kind")[-1] == 4
+    assert abs(diag.column("roa_amplitude")[-1] - fault.amplitude) <= 0.1 * fault.amplitude
+    assert abs(diag.column("roa_frequency")[-1] - fault.frequency) <= 0.05 * fault.frequency
+    assert np.all(diag.column("ria_kind") == 0) and np.all(diag.column("re_kind") == 0)

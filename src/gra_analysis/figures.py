@@ -5,7 +5,10 @@
 * surface amplitude and rate (Figs. 4, 7, 10, 14): deflection (°) and rate (°/s) of roa, ria,
   re with the actuator limits (±30°, ±80°/s unless the scenario says otherwise);
 * fault estimates (this project's addition): l̂ against l and f̂_a against f_a (°) of the
-  faulted surfaces (all three when none is faulted: the estimates should then stay healthy).
+  faulted surfaces (all three when none is faulted: the estimates should then stay healthy),
+  and, from ``/gra/observer/diagnosis``, the identified kind against the true one and the
+  identified size (l, lock position, ± OFC amplitude) over the estimates, with the detection
+  time marked.
 
 Figures are drawn on :class:`matplotlib.figure.Figure` objects with the Agg canvas, never
 through ``pyplot``, so nothing needs a display and no global state is touched.  Fault onsets are
@@ -28,8 +31,10 @@ from gra_analysis.metrics import actuator_limits, join_steps
 from gra_analysis.runs import Run, unique_labels
 from gra_contract.topics import (
     DEFLECTION,
+    FAULT_KINDS,
     FAULT_TRUTH,
     LOADS,
+    OBSERVER_DIAGNOSIS,
     OBSERVER_FAULTS,
     SENSORS,
     SURFACES,
@@ -235,8 +240,9 @@ def fault_estimates_figure(runs: Sequence[Run], path: str | Path) -> Path | None
     if not usable:
         return None
     faulted = [s for s in SURFACES if any(s in r.fault_onsets for r in usable)] or list(SURFACES)
-    fig = _new_figure(max(4.2 * len(faulted), 6.5), 6.2)
-    axes = np.atleast_2d(fig.subplots(2, len(faulted), sharex=True, squeeze=False))
+    n_rows = 3 if any(r.has(OBSERVER_DIAGNOSIS.key) for r in usable) else 2
+    fig = _new_figure(max(4.2 * len(faulted), 6.5), 3.1 * n_rows)
+    axes = np.atleast_2d(fig.subplots(n_rows, len(faulted), sharex=True, squeeze=False))
     quantities = (("l_hat", "l", 1.0), ("fa_hat", "fa", math.degrees(1.0)))
     # One black truth line when every run saw the same truth (LOE), else one per run.
     truths = [r.topic(FAULT_TRUTH.key) for r in usable]
@@ -266,15 +272,57 @@ def fault_estimates_figure(runs: Sequence[Run], path: str | Path) -> Path | None
         entries.append((line, f"{label} estimate"))
         if truth_line is not None and (not shared or i == 0):
             truth_entries.append((truth_line, "truth" if shared else f"{label} truth"))
+        if n_rows == 3 and run.has(OBSERVER_DIAGNOSIS.key):
+            entries += _diagnosis_overlay(axes, faulted, run, colour, label, i == 0)
     entries += truth_entries
     for col, s in enumerate(faulted):
         axes[0, col].set_title(f"surface {s}", fontsize=10)
         axes[0, col].set_ylabel(f"effectiveness l_{s} (-)")
         axes[1, col].set_ylabel(f"additive fault f_a,{s} (°)")
-        axes[1, col].set_xlabel("time t (s)")
+        if n_rows == 3:
+            axes[2, col].set_ylabel("kind (0 healthy, 1 LIP, 2 LOE,\n3 OFC liq., 4 OFC sol.)",
+                                    fontsize=8)
+            axes[2, col].set_ylim(-1.4, 4.4)
+        axes[-1, col].set_xlabel("time t (s)")
     proxies = _decorate(axes.ravel(), usable)
     _finish(fig, entries + proxies, f"{scenario}: fault estimates against truth")
     return _save(fig, path)
+
+
+def _diagnosis_overlay(axes, faulted: Sequence[str], run: Run, colour: str, label: str,
+                       with_truth: bool) -> list[tuple[Line2D, str]]:
+    """The diagnosis of one run over the fault-estimate axes: the identified l (dashed) on
+    row 0, the lock position and the ± OFC amplitude (dash-dot) on row 1, the identified kind
+    against the true one on row 2 (-1: detected, kind not yet identified), and a vertical
+    dotted line at the detection time."""
+    diag = run.topic(OBSERVER_DIAGNOSIS.key)
+    truth = run.topic(FAULT_TRUTH.key)
+    entries: list[tuple[Line2D, str]] = []
+    deg = math.degrees(1.0)
+    for col, s in enumerate(faulted):
+        t, kind = diag.t, diag.column(f"{s}_kind")
+        axes[0, col].plot(t, diag.column(f"{s}_l"), color=colour, ls="--", lw=1.0)
+        size = np.where(kind == FAULT_KINDS["lip"], diag.column(f"{s}_lock"), np.nan) * deg
+        amp = np.where(kind >= FAULT_KINDS["ofc_liquid"], diag.column(f"{s}_amplitude"),
+                       np.nan) * deg
+        axes[1, col].plot(t, size, color=colour, ls="-.", lw=1.3)
+        for sign in (1.0, -1.0):
+            axes[1, col].plot(t, sign * amp, color=colour, ls="-.", lw=1.0)
+        (k_line,) = axes[2, col].step(t, kind, where="post", color=colour, lw=1.4)
+        if with_truth:
+            (true_line,) = axes[2, col].step(truth.t, truth.column(f"{s}_kind"), where="post",
+                                             color="black", lw=0.9, alpha=0.65)
+            if col == 0:
+                entries.append((true_line, "true kind"))
+        detected = diag.column(f"{s}_t_detect")
+        if np.any(detected >= 0.0):
+            t_det = float(detected[detected >= 0.0][0])
+            for row in range(axes.shape[0]):
+                axes[row, col].axvline(t_det, color=colour, ls=":", lw=1.2)
+        if col == 0:
+            entries.append((k_line, f"{label} diagnosis (dashed / dash-dot: identified size; "
+                                    f"dotted: detection)"))
+    return entries
 
 
 def _finish(fig: Figure, entries: list[tuple[Line2D, str]], title: str) -> None:

@@ -33,6 +33,18 @@ FAULT_TRUTH_FIELDS: tuple[str, ...] = tuple(
 FAULT_ESTIMATE_FIELDS: tuple[str, ...] = tuple(f"l_hat_{s}" for s in SURFACES) + tuple(
     f"fa_hat_{s}" for s in SURFACES
 )
+#: Per surface: the identified kind (a ``FAULT_KINDS`` code, or -1 for a fault detected whose
+#: kind is not yet identified), its confidence (0-1), the effectiveness l, the lock position
+#: (rad), the OFC amplitude (rad), frequency (Hz) and phase (rad, of ``A sin(2 pi f t + phase)``)
+#: and the time the fault was detected (s, -1 before); ``gra_observer.diagnosis``.
+DIAGNOSIS_PER_SURFACE: tuple[str, ...] = (
+    "kind", "confidence", "l", "lock", "amplitude", "frequency", "phase", "t_detect",
+)
+DIAGNOSIS_FIELDS: tuple[str, ...] = tuple(
+    f"{s}_{q}" for s in SURFACES for q in DIAGNOSIS_PER_SURFACE
+)
+#: The diagnosis kind code of a fault detected whose kind is not (yet) identified.
+KIND_UNDETERMINED = -1
 COMMAND_FIELDS: tuple[str, ...] = SURFACES
 #: Reference-model outputs, the command r, and the integral states x_c of Eq. 4 for the NEXT step
 #: (the observer's augmented state x_p = [x; x_c] needs them; the controller owns them).
@@ -73,12 +85,13 @@ DEFLECTION = Topic(f"{NAMESPACE}/actuators/deflection", DEFLECTION_FIELDS)
 FAULT_TRUTH = Topic(f"{NAMESPACE}/faults/truth", FAULT_TRUTH_FIELDS)
 OBSERVER_STATE = Topic(f"{NAMESPACE}/observer/state", None)
 OBSERVER_FAULTS = Topic(f"{NAMESPACE}/observer/faults", FAULT_ESTIMATE_FIELDS)
+OBSERVER_DIAGNOSIS = Topic(f"{NAMESPACE}/observer/diagnosis", DIAGNOSIS_FIELDS)
 COMMAND = Topic(f"{NAMESPACE}/controller/command", COMMAND_FIELDS)
 REFERENCE = Topic(f"{NAMESPACE}/controller/reference", REFERENCE_FIELDS)
 
 TOPICS: tuple[Topic, ...] = (
     SENSORS, LOADS, STATE, GUST, DEFLECTION, FAULT_TRUTH, OBSERVER_STATE, OBSERVER_FAULTS,
-    COMMAND, REFERENCE,
+    COMMAND, REFERENCE, OBSERVER_DIAGNOSIS,
 )
 
 #: The four nodes of the graph, each its own process.
@@ -87,12 +100,13 @@ NODES: tuple[str, ...] = ("plant", "faults", "observer", "controller")
 PUBLISHER: dict[Topic, str] = {
     SENSORS: "plant", LOADS: "plant", STATE: "plant", GUST: "plant",
     DEFLECTION: "faults", FAULT_TRUTH: "faults",
-    OBSERVER_STATE: "observer", OBSERVER_FAULTS: "observer",
+    OBSERVER_STATE: "observer", OBSERVER_FAULTS: "observer", OBSERVER_DIAGNOSIS: "observer",
     COMMAND: "controller", REFERENCE: "controller",
 }
 CONSUMERS: dict[Topic, tuple[str, ...]] = {
     SENSORS: ("observer", "controller"), DEFLECTION: ("plant",), COMMAND: ("faults", "observer"),
     REFERENCE: ("observer",), OBSERVER_STATE: ("controller",), OBSERVER_FAULTS: ("controller",),
+    OBSERVER_DIAGNOSIS: ("controller",),
 }
 
 CLOCK_TOPIC = "/clock"

@@ -82,7 +82,7 @@ from typing import Any
 import numpy as np
 
 from gra_contract.config import load, setting, validate
-from gra_contract.topics import SENSOR_FIELDS, SURFACES
+from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS, SENSOR_FIELDS, SURFACES
 from gra_controller.adaptive_laws import AdaptiveGains
 from gra_controller.base import (
     checked_vector,
@@ -138,6 +138,19 @@ class FTCParams:
         Reference command ``r`` (rad).
     sensor_std : mapping, optional
         Noise weights of the gust reconstruction (as the observer's).
+    probe_amplitude : float
+        Amplitude (rad) of a probing sine added to every command, >= 0; 0 (default) is off.
+        It gives the fault diagnosis (:mod:`gra_observer.diagnosis`) the persistent
+        excitation an LOE needs on a surface the law barely moves.
+    probe_frequencies : 3 floats
+        Frequencies (Hz) of the probing sines, one per surface (distinct, so that the
+        surfaces' responses can be told apart).
+    counter_ofc : bool
+        Counter an oscillation the diagnosis has identified (:mod:`gra_controller.ofc_counter`).
+    counter_confidence : float
+        Diagnosis confidence from which an identified OFC is countered, in (0, 1).
+    counter_rate_share : float
+        Share of the rate limit the counter-command may take, in (0, 1].
     """
 
     reference: ReferenceParams = field(default_factory=ReferenceParams)
@@ -157,6 +170,12 @@ class FTCParams:
     theta_r: float = setting(0.0, dim="angle")
     alpha_r: float = setting(0.0, dim="angle")
     sensor_std: Mapping[str, float] | None = setting(None, ge=0.0, keys=SENSOR_FIELDS)
+    probe_amplitude: float = setting(0.0, dim="angle", ge=0.0)
+    probe_frequencies: tuple[float, float, float] = setting(
+        (1.3, 1.9, 2.6), dim="frequency", gt=0.0, broadcast=True)
+    counter_ofc: bool = True
+    counter_confidence: float = setting(0.9, gt=0.0, lt=1.0)
+    counter_rate_share: float = setting(0.6, gt=0.0, le=1.0)
 
     def __post_init__(self) -> None:
         validate(self, error=ControllerError)
@@ -339,6 +358,13 @@ class FTCController:
         # (sensors, x_hat, surfaces): properties of dm, read once.
         self._sizes = (len(SENSOR_FIELDS), dm.n_p, dm.n_u)
         self._n_x = dm.n_x
+        self._counter = None
+        if designed.params.counter_ofc and dm.servo is not None:
+            from gra_controller.ofc_counter import OscillationCounter
+
+            self._counter = OscillationCounter(
+                dm, designed.dt, dm.servo.max_rate, designed.params.counter_rate_share,
+                feedback=(designed.reference.G, designed.N_alloc, designed.params.alloc_eps))
         self.reset()
 
     @classmethod
@@ -436,6 +462,33 @@ class FTCController:
         return np.array(self.gains.allocate(*(np.asarray(a, dtype=float).tolist()
                                               for a in (l_hat, v, fa_hat))))
 
+    def _counter_ofc(self, k: int, diagnosis: np.ndarray | None, l_list: list[float],
+                     f_list: list[float]) -> list[float] | None:
+        """The counter-command of an identified OFC, or ``None``.
+
+        With an OFC identified on surface ``s`` (confidence at least ``counter_confidence``),
+        the oscillation is handled by the counter-command instead of the fault compensation:
+        ``f_s`` is set to 0 (the sine has no mean; compensating the estimator's lagging copy
+        of it moved the other surfaces out of phase), and a solid OFC's surface is treated as
+        dead (``l_s = 0``: it ignores commands).  ``l_list``, ``f_list`` are changed in place.
+        """
+        if diagnosis is None or self._counter is None:
+            return None
+        n = len(DIAGNOSIS_PER_SURFACE)
+        liquid, solid_code = FAULT_KINDS["ofc_liquid"], FAULT_KINDS["ofc_solid"]
+        if max(diagnosis[::n].tolist()) < liquid:  # the usual case: no oscillation named
+            return None
+        for s in range(self._sizes[2]):
+            kind, conf, _, _, amp, freq, phase, _ = diagnosis[n * s : n * (s + 1)].tolist()
+            if (int(kind) in (liquid, solid_code)
+                    and conf >= self.designed.params.counter_confidence):
+                solid = int(kind) == solid_code
+                f_list[s] = 0.0
+                if solid:
+                    l_list[s] = 0.0
+                return self._counter.command(s, solid, amp, freq, phase, k * self.designed.dt)
+        return None
+
     def _checked(self, y_meas: Any, x_hat: Any) -> tuple[np.ndarray, np.ndarray]:
         """``y_meas`` (10) and ``x_hat`` (n_p) as float arrays; a size test and one sum each,
         the detailed check (which names the bad entry) only when those fail."""
@@ -481,8 +534,12 @@ class FTCController:
         x_hat: np.ndarray | None = None,
         l_hat: np.ndarray | None = None,
         fa_hat: np.ndarray | None = None,
+        diagnosis: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One control step (module docstring); returns ``(u_cmd, reference_row)``.
+
+        ``diagnosis`` (the fields of ``/gra/observer/diagnosis``), when it names an identified
+        OFC, adds the counter-command of :meth:`_counter_ofc`.
 
         The row follows ``REFERENCE_FIELDS``; its ``x_c`` entries are the integral states for
         the next step (after this step's integration), as :attr:`x_c` then returns.  Every
@@ -502,6 +559,7 @@ class FTCController:
         p = d.params
         y_all, x_hat = self._checked(y_meas, x_hat)
         l_list, f_list, usable = self._estimates(k, l_hat, fa_hat)
+        u_ff = self._counter_ofc(k, diagnosis, l_list, f_list) if usable else None
         # w_hat = D_p (y_s - C_s x_hat) with D_p folded into both products (two dots).
         self.w_hat = w_hat = float(self._Dp_S.dot(y_all) - self._Dp_C.dot(x_hat[: self._n_x]))
         if not math.isfinite(w_hat):
@@ -519,6 +577,11 @@ class FTCController:
         else:  # healthy estimates: the allocation is the identity
             u_free = u_nom
         u_max = p.u_max
+        if u_ff is not None:
+            u_free = [a + b for a, b in zip(u_free, u_ff, strict=True)]
+        if p.probe_amplitude > 0.0:
+            u_free = [v + p.probe_amplitude * math.sin(2.0 * math.pi * f * k * d.dt)
+                      for v, f in zip(u_free, p.probe_frequencies, strict=True)]
         u = [clip(v, -u_max, u_max) for v in u_free]
         self.saturated = u[0] != u_free[0] or u[1] != u_free[1] or u[2] != u_free[2]
         if not (p.antiwindup and self.saturated):

@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from gra_contract.scenario import CONTROLLERS
-from gra_contract.topics import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
+from gra_contract.topics import (
+    COMMAND,
+    OBSERVER_DIAGNOSIS,
+    OBSERVER_FAULTS,
+    OBSERVER_STATE,
+    REFERENCE,
+    SENSORS,
+)
 from gra_controller.runtime import ControllerRuntime
 from gra_ros.node import GraNode, NodeSetupError, exit_now, param_descriptor, run_node
 
@@ -13,7 +20,8 @@ from gra_ros.node import GraNode, NodeSetupError, exit_now, param_descriptor, ru
 class ControllerNode(GraNode):
     def __init__(self) -> None:
         super().__init__(
-            "controller", {SENSORS.key: 0, OBSERVER_STATE.key: 0, OBSERVER_FAULTS.key: 0}
+            "controller", {SENSORS.key: 0, OBSERVER_STATE.key: 0, OBSERVER_FAULTS.key: 0,
+                           OBSERVER_DIAGNOSIS.key: 0}
         )
         self.declare_parameter("mode", "ftc", param_descriptor("ftc | sof | ol"))
         mode = self.get_parameter("mode").value
@@ -26,7 +34,8 @@ class ControllerNode(GraNode):
 
     def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
         command, reference = self.runtime.on_estimates(
-            rows[SENSORS.key], rows[OBSERVER_STATE.key], rows[OBSERVER_FAULTS.key]
+            rows[SENSORS.key], rows[OBSERVER_STATE.key], rows[OBSERVER_FAULTS.key],
+            rows[OBSERVER_DIAGNOSIS.key]
         )
         self.publish(COMMAND, command, COMMAND.columns())
         self.publish(REFERENCE, reference, REFERENCE.columns())

@@ -12,7 +12,13 @@ import numpy as np
 
 from gra_contract.lockstep import check_step
 from gra_contract.scenario import CONTROLLERS, Scenario, ScenarioError
-from gra_contract.topics import OBSERVER_FAULTS, OBSERVER_STATE, SENSORS, SURFACES
+from gra_contract.topics import (
+    OBSERVER_DIAGNOSIS,
+    OBSERVER_FAULTS,
+    OBSERVER_STATE,
+    SENSORS,
+    SURFACES,
+)
 from gra_design.design_model import DesignModel, design_model_for, sensor_std
 from gra_design.statespace import StateSpaceModel
 
@@ -58,16 +64,24 @@ class ControllerRuntime:
         self.k = 0
 
     def on_estimates(self, sensors_row: np.ndarray, state_row: np.ndarray,
-                     faults_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Command and reference rows for the current step."""
+                     faults_row: np.ndarray, diagnosis_row: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """Command and reference rows for the current step; the FTC also takes the observer's
+        diagnosis row of the step (an identified OFC is countered)."""
         k = self.k
         check_step(SENSORS, sensors_row, k)
         check_step(OBSERVER_STATE, state_row, k)
         check_step(OBSERVER_FAULTS, faults_row, k)
         t = float(sensors_row[1])
-        u, reference = self.core.step(
-            k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N], faults_row[2 + _N :]
-        )
+        if self.mode == "ftc" and diagnosis_row is not None:
+            check_step(OBSERVER_DIAGNOSIS, diagnosis_row, k)
+            u, reference = self.core.step(
+                k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N],
+                faults_row[2 + _N :], diagnosis_row[2:])
+        else:
+            u, reference = self.core.step(
+                k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N], faults_row[2 + _N :]
+            )
         # The reference row carries x_c for the next step: the core has already advanced it.
         self.k += 1
         return _row(k, t, u), _row(k, t, reference)

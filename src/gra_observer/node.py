@@ -1,14 +1,22 @@
 """Observer node: adaptive unknown-input observer with fault estimation (Eqs. 7-13, 20-21).
 
 Step k uses sensors_k, command_{k-1} and the integral states x_c the controller reported with
-reference_{k-1}; publishes the state estimate and the fault estimates.
+reference_{k-1}; publishes the state estimate, the fault estimates and the diagnosis (kind,
+size, confidence and detection time per surface).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from gra_contract.topics import COMMAND, OBSERVER_FAULTS, OBSERVER_STATE, REFERENCE, SENSORS
+from gra_contract.topics import (
+    COMMAND,
+    OBSERVER_DIAGNOSIS,
+    OBSERVER_FAULTS,
+    OBSERVER_STATE,
+    REFERENCE,
+    SENSORS,
+)
 from gra_observer.runtime import ObserverRuntime
 from gra_ros.node import GraNode, exit_now, run_node
 
@@ -26,6 +34,8 @@ class ObserverNode(GraNode):
         )
         self.publish(OBSERVER_STATE, state, self.state_fields)
         self.publish(OBSERVER_FAULTS, faults, OBSERVER_FAULTS.columns())
+        self.publish(OBSERVER_DIAGNOSIS, self.runtime.diagnosis_row(),
+                     OBSERVER_DIAGNOSIS.columns())
 
     def status(self) -> dict[str, str]:
         return self.runtime.status()

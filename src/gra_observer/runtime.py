@@ -8,7 +8,7 @@ import numpy as np
 
 from gra_contract.lockstep import check_step
 from gra_contract.scenario import Scenario
-from gra_contract.topics import COMMAND, REFERENCE, SENSORS, SURFACES
+from gra_contract.topics import COMMAND, DIAGNOSIS_FIELDS, REFERENCE, SENSORS, SURFACES
 from gra_design.design_model import DesignModel, design_model_for, sensor_std
 from gra_design.statespace import StateSpaceModel
 
@@ -21,20 +21,25 @@ class ObserverRuntime:
     """Adaptive UIO (Eqs. 7-13) with fault estimation (Eqs. 20-21), stepped by rows.
 
     Step k takes sensors_k, and command_{k-1} and reference_{k-1} (for the integral states
-    x_c the controller integrates); both are ``None`` at step 0.
+    x_c the controller integrates); both are ``None`` at step 0.  Besides the state and fault
+    estimates it identifies the faults (:mod:`gra_observer.diagnosis`; the scenario's
+    ``observer.diagnosis`` section sets it up): :meth:`diagnosis_row` after each step.
     """
 
     def __init__(self, scenario: Scenario, nominal: StateSpaceModel,
                  design_model: DesignModel | None = None) -> None:
+        from gra_observer.diagnosis import Diagnoser, DiagnosisParams
         from gra_observer.uio import AdaptiveUIO, ObserverParams
 
         self.scenario = scenario
         self.dm = design_model if design_model is not None else design_model_for(
             scenario, nominal)
-        params = ObserverParams.from_mapping(
-            {**scenario.observer, "sensor_std": sensor_std(scenario)}
-        )
+        section = dict(scenario.observer)
+        diag_params = DiagnosisParams.from_mapping(section.pop("diagnosis", None))
+        params = ObserverParams.from_mapping({**section, "sensor_std": sensor_std(scenario)})
         self.core = AdaptiveUIO.design(self.dm, scenario.dt, params)
+        self.diagnoser = Diagnoser(self.core.designed, diag_params)
+        self.diag_row = np.empty(2 + len(DIAGNOSIS_FIELDS))
         self.state_names: tuple[str, ...] = tuple(self.dm.state_names)
         self.k = 0
         self._x_c0 = np.zeros(len(_XC))
@@ -53,19 +58,33 @@ class ObserverRuntime:
             u_prev = command_prev[2 : 2 + len(SURFACES)]
             x_c = reference_prev[_XC_SLICE]
         core = self.core
+        t_prev = float(sensors_row[1]) - self.scenario.dt
+        known = core.known_d = self.diagnoser.predicted(t_prev) if self.k > 0 else None
         core.advance(sensors_row[2:], x_c, u_prev)
         l_hat, fa_hat = core.estimates()
         self._last_l, self._last_fa = l_hat, fa_hat
         k, t = self.k, float(sensors_row[1])
+        if k > 0:
+            self.diagnoser.step(t_prev, core._d_hat, core._u_h, known)
+        diag = self.diag_row
+        diag[0], diag[1] = k, t
+        diag[2:] = self.diagnoser.row()
         state = np.empty(2 + core.x_hat.size)
         state[0], state[1] = k, t
         state[2:] = core.x_hat
         self.k += 1
         return state, np.array([k, t, *l_hat, *fa_hat])
 
+    def diagnosis_row(self) -> np.ndarray:
+        """The ``/gra/observer/diagnosis`` row of the last step (a copy)."""
+        return self.diag_row.copy()
+
     def status(self) -> dict[str, str]:
-        """Estimator status for /diagnostics: the current fault estimates."""
+        """Estimator status for /diagnostics: the current fault estimates and diagnosis."""
         out = {f"l_hat_{s}": f"{v:.4f}" for s, v in zip(SURFACES, self._last_l, strict=True)}
         out.update({f"fa_hat_{s}_deg": f"{math.degrees(v):.4f}"
                     for s, v in zip(SURFACES, self._last_fa, strict=True)})
+        d = self.diagnoser
+        out["diagnosis"] = ("healthy" if d.surface is None
+                            else f"{SURFACES[d.surface]} kind {d.kind} at {d.t_detect:.3f} s")
         return out

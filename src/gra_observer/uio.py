@@ -454,6 +454,9 @@ class AdaptiveUIO:
         self._have_prev = False
         self._u_h = [0.0] * n_u
         self._d_hat = [0.0] * n_u
+        #: A deflection error known from outside (an identified oscillation, rad), added to
+        #: the input of Eq. 7 for the step being taken; ``d_hat`` then estimates the rest.
+        self.known_d: list[float] | None = None
         self._resid = np.empty(n_y)
         self._q = np.zeros(1 + n_e + n_u)  # [w_hat; e_y; Gamma_d e_y]
         self.e_y = self._q[1 : 1 + n_e]
@@ -562,7 +565,12 @@ class AdaptiveUIO:
         if self._have_prev:
             servo = self._servo
             self._u_h = u_h = list(u) if servo is None else servo(self._u_h, u)
-            self._v_ud[:] = [a + b for a, b in zip(u_h, self._d_hat, strict=True)]
+            known = self.known_d
+            if known is None:
+                self._v_ud[:] = [a + b for a, b in zip(u_h, self._d_hat, strict=True)]
+            else:
+                self._v_ud[:] = [a + b + c for a, b, c in zip(u_h, self._d_hat, known,
+                                                              strict=True)]
             np.matmul(self._FJK, self._v, out=self._x_new)
             self._v_x[:] = self._x_new
         y_o = self._y_o

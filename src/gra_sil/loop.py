@@ -26,6 +26,7 @@ from gra_contract.topics import (
     FAULT_TRUTH,
     GUST,
     LOADS,
+    OBSERVER_DIAGNOSIS,
     OBSERVER_FAULTS,
     OBSERVER_STATE,
     REFERENCE,
@@ -276,7 +277,8 @@ def run(
         deflection_a, truth_a = (arrays[t.key] for t in (
             SENSORS, LOADS, STATE, GUST, OBSERVER_STATE, OBSERVER_FAULTS, COMMAND, REFERENCE,
             DEFLECTION, FAULT_TRUTH))
-    output_rows, on_inputs = plant.output_rows, observer.on_inputs
+    diagnosis_a = arrays[OBSERVER_DIAGNOSIS.key]
+    output_rows, on_inputs, diagnosis = plant.output_rows, observer.on_inputs, observer.diag_row
     on_estimates, on_command, advance = ctrl.on_estimates, faults.on_command, plant.advance
     command_prev: np.ndarray | None = None
     reference_prev: np.ndarray | None = None
@@ -287,12 +289,13 @@ def run(
                 faults.inject(resolve_request(event, faults.now, scenario.rate, n))
         sensors, loads, state, gust = output_rows()
         obs_state, obs_faults = on_inputs(sensors, command_prev, reference_prev)
-        command, reference = on_estimates(sensors, obs_state, obs_faults)
+        command, reference = on_estimates(sensors, obs_state, obs_faults, diagnosis)
         deflection, truth = on_command(command)
         advance(deflection)
         command_prev, reference_prev = command, reference
         sensors_a[k], loads_a[k], state_a[k], gust_a[k] = sensors, loads, state, gust
         obs_state_a[k], obs_faults_a[k], command_a[k] = obs_state, obs_faults, command
         reference_a[k], deflection_a[k], truth_a[k] = reference, deflection, truth
+        diagnosis_a[k] = diagnosis
     wall = time.perf_counter() - start
     return RunResult(scenario, controller, arrays, fields, wall_time=wall)
