@@ -5,19 +5,21 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test test-fast bench bench-stress lint clean
+.PHONY: setup run test test-fast bench bench-stress bench-campaign-1000 lint clean
 
 setup: $(STAMP)
 
 IFACE_SRCS := $(shell find src/gra_interfaces -type f) scripts/build_interfaces.sh
 
-$(STAMP): pyproject.toml Makefile $(IFACE_SRCS)
+$(STAMP): pyproject.toml Makefile $(IFACE_SRCS) tests/foxglove_client/package-lock.json
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (the ROS 2 Jazzy wheels need CPython 3.11); set PYTHON=..." >&2; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
 	$(PY) -m pip install --quiet -e '.[dev]' 2>&1 | grep -v '^WARNING: Location' || true
 	$(PY) -c 'import rclpy, numpy, scipy, mcap, gra_plant' || { echo 'error: installing the project into $(VENV) failed' >&2; exit 1; }
 	bash scripts/build_interfaces.sh $(VENV)
+	@# The Foxglove protocol's own client library, for tests/test_foxglove.py (node + npm).
+	if command -v npm >/dev/null 2>&1; then cd tests/foxglove_client && npm ci --no-audit --no-fund --silent; else echo 'note: npm not found: tests/test_foxglove.py needs node and npm' >&2; fi
 	touch $(STAMP)
 
 # The main job: the model summary, then the paper's Section 5 (and the mid-flight case) through
@@ -40,6 +42,10 @@ bench: $(STAMP)
 
 bench-stress: $(STAMP)
 	$(PY) benchmarks/run_all.py endings -- --runs 300
+
+# The 1,000-run campaign (bringup/campaigns/monte-carlo.yaml) on a LocalCluster of 2 workers.
+bench-campaign-1000: $(STAMP)
+	$(PY) benchmarks/bench_campaign.py --thousand --workers 2
 
 lint: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks bringup

@@ -23,9 +23,11 @@ ALLOWED: dict[str, set[str]] = {
     "gra_bag": BASE,
     "node": BASE | {"gra_design", "gra_ros", "gra_bag", "gra_interfaces"},
     "gra_recorder": BASE | {"gra_design", "gra_ros", "gra_bag", "gra_interfaces"},
-    "gra_analysis": BASE | {"gra_design", "gra_bag", "gra_ros", "gra_interfaces"},
+    # The live view: its server module plain (contract, bag), its bridge a node.
+    "gra_foxglove": BASE | {"gra_bag"},
+    "gra_analysis": BASE | {"gra_design", "gra_bag", "gra_ros", "gra_interfaces", "gra_foxglove"},
     "gra_sil": BASE | {"gra_design", "gra_bag", "gra_ros", "gra_interfaces", "gra_analysis",
-                       *CORES},
+                       "gra_foxglove", *CORES},
 }
 PROJECT = set(ALLOWED) - {"node"} | {"gra_recorder", "gra_interfaces"}
 
@@ -54,7 +56,7 @@ def _imports(path: Path) -> set[str]:
 
 def _rule(module: str) -> str:
     package = module.split(".")[0]
-    if module.endswith(".node") and package in (*CORES, "gra_recorder"):
+    if module.endswith(".node") and package in (*CORES, "gra_recorder", "gra_foxglove"):
         return "node"
     return package
 

@@ -90,3 +90,12 @@ def test_bad_arguments_are_refused_naming_them(kwargs, field):
     args = {"total": 1, **kwargs}
     with pytest.raises(ValueError, match=field):
         Progress(args.pop("total"), "x", stream=_Stream(False), **args)
+
+
+def test_the_rate_right_after_the_first_item_is_counted_from_the_start():
+    bar = Progress(10, "x", stream=_Stream(False), plain_every_s=None)
+    bar._started -= 2.0  # two seconds of start-up before the first item
+    bar.advance()
+    # One item in two seconds, not one item in the instant since it was done.
+    assert 0.3 < bar.rate() < 0.6
+    bar.close()

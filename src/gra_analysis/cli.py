@@ -105,6 +105,13 @@ def add_play_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
                    help="give up waiting for subscribers after S seconds (default 30)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the bag to Foxglove/Lichtblick over a WebSocket instead of DDS "
+                        "(a port alone binds 127.0.0.1; --wait-for counts viewers' "
+                        "subscriptions)")
+    p.add_argument("--foxglove-reference", metavar="BAG",
+                   help="with --foxglove: serve this bag's loads (e.g. the open-loop run) beside "
+                        "the played ones, step for step, as /gra/reference/plant/loads")
     p.set_defaults(func=run_play)
     return p
 
@@ -117,7 +124,8 @@ def run_play(args: argparse.Namespace) -> int:
         opts = PlayOptions(
             bag=args.bag, rate=args.rate, topics=tuple(args.topics or ()), start=args.start,
             domain_id=args.domain, wait_for=args.wait_for, wait_timeout=args.wait_timeout,
-            progress=not args.quiet,
+            progress=not args.quiet, foxglove=args.foxglove,
+            foxglove_reference=args.foxglove_reference,
         )
         result = play(opts)
     except PlayError as exc:

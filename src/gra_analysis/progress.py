@@ -155,12 +155,15 @@ class Progress:
 
     # -- what is shown -----------------------------------------------------------------------
     def rate(self) -> float:
-        """Items per second since the first one was done."""
-        if self._first is None:
-            return 0.0
-        t0, n0 = self._first
-        elapsed = time.monotonic() - t0
-        return (self.completed - n0) / elapsed if elapsed > 0 else 0.0
+        """Items per second since the first one was done (from the start until that span is
+        long enough to measure: at least one more item and half a second)."""
+        now = time.monotonic()
+        if self._first is not None:
+            t0, n0 = self._first
+            if self.completed - n0 >= 2 and now - t0 >= 0.5:
+                return (self.completed - n0) / (now - t0)
+        elapsed = now - self._started
+        return self.completed / elapsed if elapsed > 0 else 0.0
 
     def remaining_s(self) -> float:
         """Estimated seconds to go (inf when unknown)."""

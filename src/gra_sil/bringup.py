@@ -64,6 +64,7 @@ from gra_sil.supervisor import (
     RunReport,
     Supervisor,
 )
+from gra_sil.viewer import check_viewer, viewer_bridge
 
 __all__ = [
     "BAG_DIR", "EXIT_GRACE_S", "MODULES", "START_ORDER", "GraphError", "RunOptions", "RunReport",
@@ -107,6 +108,11 @@ class RunOptions:
     #: Whether the fault node offers ``/gra/faults/inject``; without it the node applies the
     #: scenario's own faults itself (and no other fault can be requested).
     inject_service: bool = True
+    #: ``[HOST:]PORT`` of a live Foxglove WebSocket server for the run (``--foxglove``);
+    #: ``None``: none (:mod:`gra_sil.viewer`).
+    foxglove: str | None = None
+    #: A bag whose loads the live view serves beside the run's (``--foxglove-reference``).
+    foxglove_reference: str | None = None
 
 
 #: SCHED_FIFO priority of a run's processes by default, per clock mode: realtime runs, which
@@ -141,6 +147,7 @@ def run_graph(opts: RunOptions) -> RunReport:
         For bad input, before anything is started or deleted.
     """
     check_options(opts)
+    viewer = check_viewer(opts.foxglove, opts.foxglove_reference)
     priority = choose_priority(opts.rt_priority, opts.clock)
     scenario_path = resolve_scenario_path(opts.scenario).resolve()
     scenario = load_scenario(scenario_path).with_overrides(rate=opts.rate, duration=opts.duration)
@@ -185,7 +192,8 @@ def run_graph(opts: RunOptions) -> RunReport:
             for name in opts.external:
                 progress.print(f"  waiting for the external {name} node: "
                               f"{join_command(name, scenario_path, opts, domain)}")
-            return Supervisor(plan, ros, progress).run()
+            with viewer_bridge(viewer, plan.env, log_dir, progress):
+                return Supervisor(plan, ros, progress).run()
     finally:
         if lease is not None:
             lease.release()

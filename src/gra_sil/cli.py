@@ -28,6 +28,10 @@ def _cmd_model(args: argparse.Namespace) -> int:
 
     if args.export:
         _writable_folder(Path(args.export).parent, "--export", args.export)
+    if args.model is not None:
+        from gra_sil.gustcli import model_command
+
+        return model_command(args.model, args.export)
     if args.matrices:
         from gra_design.statespace import StateSpaceModel
 
@@ -39,6 +43,22 @@ def _cmd_model(args: argparse.Namespace) -> int:
         path = model.save(args.export)
         print(f"wrote continuous-time model to {path}")
     return 0
+
+
+def _cmd_gust(args: argparse.Namespace) -> int:
+    from gra_sil.gustcli import gust_command, gust_report
+
+    print(gust_report(gust_command(args.model, args.H, args.out)))
+    return 0
+
+
+def _add_gust_parser(sub: Any) -> None:
+    p = sub.add_parser("gust", help="CS-25 tuned gust of a model: station loads to a CSV file")
+    p.add_argument("model", metavar="MODEL", help="regional_jet, a model description .yaml "
+                   "(models/dc3.yaml), an aircraft .yaml or a .npz/.mat model")
+    p.add_argument("--H", required=True, help="gust gradient (m), or LO:HI:N for the envelope")
+    p.add_argument("--out", required=True, metavar="FILE.csv", help="where to write the loads")
+    p.set_defaults(func=_cmd_gust)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -99,6 +119,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet, timeout=args.timeout, rt_priority=args.rt_priority,
         cpus=args.cpus, inject_service=not args.no_inject_service,
         external=tuple(args.external.split(",")) if args.external is not None else (),
+        foxglove=args.foxglove, foxglove_reference=args.foxglove_reference,
     )
     try:
         report = run_graph(opts)
@@ -147,6 +168,42 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from gra_sil.campaign.engine import CampaignError, CampaignInterrupted, run_campaign
+    from gra_sil.campaign.spec import load_spec
+
+    campaign = load_spec(args.spec)  # a bad spec is refused here, before any cluster starts
+    try:
+        summary = run_campaign(campaign, args.out, scheduler=args.scheduler,
+                               workers=args.workers, resume=args.resume,
+                               progress=not args.quiet)
+    except CampaignError as exc:
+        raise CliError(str(exc)) from None
+    except CampaignInterrupted as stop:
+        s = stop.summary
+        print(f"gra-sil campaign: interrupted after {s.done} of {s.total - s.skipped} runs; "
+              f"{s.results} holds every row so far, --resume continues", file=sys.stderr)
+        return 130
+    print(f"{summary.name}: {summary.ok} ok, {summary.failed} failed, {summary.lost} lost "
+          f"({summary.skipped} already complete) in {summary.wall_s:.1f} s")
+    print(f"results: {summary.results}")
+    print(f"report: {summary.report}")
+    return 1 if summary.failed or summary.lost else 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from gra_contract.units import parse_quantity
+    from gra_sil.identify_report import run_command
+
+    try:
+        probe = parse_quantity(args.probe, "--probe", "angle")
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if probe < 0.0:
+        raise CliError(f"--probe: must be >= 0, got {args.probe!r}")
+    return run_command(args.cases, args.healthy, args.seed, probe, args.out, args.quiet)
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -176,11 +233,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("model", help="build the aeroelastic model, print its summary")
+    p.add_argument("model", nargs="?", metavar="MODEL", help="a model description (dc3.yaml)")
     p.add_argument("--config", help="aircraft config YAML (default: the packaged regional jet)")
     p.add_argument("--matrices", help="load a user's model (.npz or .mat) instead of building one")
     p.add_argument("--export", metavar="FILE.npz", help="write A, B, Bg, C, Dg and names")
     p.set_defaults(func=_cmd_model)
 
+    _add_gust_parser(sub)
     p = sub.add_parser("simulate", help="run a scenario in-process (no ROS), the reference loop")
     p.add_argument("scenario", help="scenario YAML or bundled name (normal, loe, lip, ofc, ...)")
     p.add_argument("--controller", choices=CONTROLLERS, default="ftc")
@@ -212,6 +271,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="normal", help="base scenario (its faults apply)")
     p.add_argument("--out", default="reports", help="folder for gust_sweep.png")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("campaign", help="many runs on Dask from a campaign spec: results, report")
+    p.add_argument("spec", help="campaign spec YAML (or a name in bringup/campaigns)")
+    p.add_argument("--out", required=True, help="folder for results.parquet and report.md")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default: a LocalCluster started here)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="LocalCluster worker processes (default: the CPUs); with --scheduler, "
+                        "wait for N workers")
+    p.add_argument("--resume", action="store_true", help="run only what --out lacks")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_campaign)
+
+    p = sub.add_parser("identify", help="randomised fault-identification study on the loop")
+    p.add_argument("--cases", type=int, default=204, help="faulty cases (default 204)")
+    p.add_argument("--healthy", type=int, default=100, help="healthy cases (default 100)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the draw and the noise")
+    p.add_argument("--probe", default="0", help="probing amplitude, e.g. 0.5deg (default off)")
+    p.add_argument("--out", default="reports", help="folder for identify.json / identify.md")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=_cmd_identify)
 
     _add_run_parser(sub)
     from gra_sil.nodecli import add_node_parser
@@ -249,6 +329,12 @@ def _add_run_parser(sub: Any) -> None:
     p.add_argument("--no-inject-service", action="store_true",
                    help="the fault node offers no /gra/faults/inject; it applies the "
                         "scenario's faults itself")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the run live to Foxglove/Lichtblick (WebSocket; a port alone "
+                        "binds 127.0.0.1); default: no server")
+    p.add_argument("--foxglove-reference", metavar="BAG",
+                   help="with --foxglove: serve this bag's loads (e.g. the open-loop run) beside "
+                        "the run's, step for step, as /gra/reference/plant/loads")
     p.set_defaults(func=_cmd_run)
 
 
