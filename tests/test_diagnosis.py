@@ -1,0 +1,228 @@
+"""Fault identification (``gra_observer.diagnosis``) on the monolithic loop, a few cases.
+
+The >= 200-case study is ``gra-sil identify`` (README, fault diagnosis); these are a handful of
+representative cases with sensor noise and the Table 2 gust, each asserting the issue's
+accuracy targets two seconds after the onset.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from gra_contract.scenario import FaultEvent, load_scenario
+from gra_contract.topics import DIAGNOSIS_FIELDS, OBSERVER_DIAGNOSIS, PUBLISHER, SURFACES, TOPICS
+from gra_observer import fault_response
+from gra_observer.diagnosis import (
+    Diagnoser,
+    DiagnosisError,
+    DiagnosisParams,
+    _golden,
+    _lstsq,
+    _ToneEnergy,
+)
+from gra_observer.fault_response import GRID_STEP_HZ, FaultResponse
+from gra_observer.runtime import ObserverRuntime
+from gra_plant.runtime import plant_models
+from gra_sil.identify import Case, evaluate_case
+from gra_sil.loop import run
+
+DEG = math.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def base():
+    sc = load_scenario("normal")
+    return sc, plant_models(sc)
+
+
+def _run(base, event, seed=1, duration=None, ftc=None):
+    sc, models = base
+    dur = duration if duration is not None else event.start_time + 2.05
+    ctrl = {"ftc": ftc} if ftc else {}
+    s = sc.with_overrides(duration=dur, seed=seed, faults=(event,), controller=ctrl)
+    return run(s, "ftc", models=models)
+
+
+def _diag_at(result, t_query, surface):
+    d = result.arrays["observer/diagnosis"]
+    q = int(np.searchsorted(d[:, 1], t_query - 1e-9))
+    q = min(q, d.shape[0] - 1)
+    i = SURFACES.index(surface)
+    return dict(zip(("kind", "confidence", "l", "lock", "amplitude", "frequency", "phase",
+                     "t_detect"), d[q, 2 + 8 * i : 2 + 8 * (i + 1)], strict=True)), d[q]
+
+
+def test_topic_in_the_contract_with_self_describing_labels():
+    assert OBSERVER_DIAGNOSIS in TOPICS and PUBLISHER[OBSERVER_DIAGNOSIS] == "observer"
+    assert OBSERVER_DIAGNOSIS.name == "/gra/observer/diagnosis"
+    assert "roa_kind" in DIAGNOSIS_FIELDS and "re_t_detect" in DIAGNOSIS_FIELDS
+    assert len(DIAGNOSIS_FIELDS) == 8 * len(SURFACES)
+
+
+def test_bad_parameter_is_refused_by_name():
+    with pytest.raises(DiagnosisError, match="window"):
+        DiagnosisParams.from_mapping({"window": -1.0})
+    with pytest.raises(DiagnosisError, match="f_min"):
+        DiagnosisParams(f_min=5.0, f_max=2.0)
+    with pytest.raises(DiagnosisError, match="bogus"):
+        DiagnosisParams.from_mapping({"bogus": 1})
+
+
+def test_response_is_identity_at_dc_and_couples_the_ailerons_at_7hz(base):
+    sc, (nominal, _) = base
+    fr = FaultResponse(ObserverRuntime(sc, nominal).core.designed)
+    assert np.allclose(fr.at(0.0), np.eye(3), atol=1e-9)
+    T7 = fr.at(7.0)
+    assert abs(T7[1, 0]) > abs(T7[0, 0])  # roa's 7 Hz shows more on ria's d_hat than its own
+
+
+def test_solid_ofc_identified_kind_surface_amplitude_frequency(base):
+    ev = FaultEvent(surface="roa", kind="ofc_solid", amplitude=2 * DEG, frequency=7.0,
+                    start_time=2.0)
+    r = _run(base, ev)
+    d, row = _diag_at(r, 4.0, "roa")
+    assert d["kind"] == 4
+    assert abs(d["amplitude"] - 2 * DEG) <= 0.10 * 2 * DEG
+    assert abs(d["frequency"] - 7.0) <= 0.05 * 7.0
+    assert 2.0 < d["t_detect"] <= 4.0
+    assert d["l"] <= 0.05
+    others = row[2:].reshape(3, 8)[1:]
+    assert np.all(others[:, 0] == 0) and np.all(others[:, 7] == -1)
+
+
+def test_liquid_ofc_on_ria(base):
+    ev = FaultEvent(surface="ria", kind="ofc_liquid", amplitude=1 * DEG, frequency=3.0,
+                    start_time=2.0)
+    d, _ = _diag_at(_run(base, ev), 4.0, "ria")
+    assert d["kind"] == 3
+    assert abs(d["amplitude"] - DEG) <= 0.10 * DEG and abs(d["frequency"] - 3.0) <= 0.15
+
+
+def test_lock_identified_with_position(base):
+    ev = FaultEvent(surface="roa", kind="lip", value=5 * DEG, start_time=2.0)
+    d, _ = _diag_at(_run(base, ev), 4.0, "roa")
+    assert d["kind"] == 1
+    assert abs(d["lock"] - 5 * DEG) <= 0.25 * DEG and d["l"] <= 0.05
+
+
+def test_loe_during_the_gust_identified(base):
+    ev = FaultEvent(surface="ria", kind="loe", value=0.3, start_time=1.0)
+    d, _ = _diag_at(_run(base, ev, duration=4.0), 3.9, "ria")
+    assert d["kind"] == 2 and abs(d["l"] - 0.3) <= 0.10
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_healthy_runs_declare_nothing(base, seed):
+    sc, models = base
+    r = run(sc.with_overrides(duration=6.0, seed=seed), "ftc", models=models)
+    case = Case(0, seed, "", "none")
+    out = evaluate_case(case, r)
+    assert out["ever_declared"] == [] and out["declared_kind"] == "none"
+
+
+def test_probe_is_off_by_default_and_moves_the_commands_when_on(base):
+    sc, models = base
+    s = sc.with_overrides(duration=1.0)
+    off = run(s, "ftc", models=models).arrays["controller/command"]
+    on = run(s.with_overrides(controller={"ftc": {"probe_amplitude": "0.5deg"}}), "ftc",
+             models=models).arrays["controller/command"]
+    assert not np.array_equal(off, on)
+    assert np.max(np.abs(on[:, 2:] - off[:, 2:])) < 3 * DEG
+
+
+# -- the fast paths give what the plain computations give ------------------------------------
+
+@pytest.fixture(scope="module")
+def diagnoser(base):
+    sc, (nominal, _) = base
+    return ObserverRuntime(sc, nominal).diagnoser
+
+
+def test_response_table_from_schur_form_equals_the_dense_solve(diagnoser):
+    fr = diagnoser.response
+    assert fr.tabulated
+    grid = np.arange(fr._n_grid) * GRID_STEP_HZ
+    err = max(float(np.max(np.abs(fr.at(f) - fr.exact(f)))) for f in grid)
+    assert err < 1e-9
+
+
+def test_response_table_falls_back_to_dense_solves_when_its_check_fails(base, monkeypatch):
+    sc, (nominal, _) = base
+    monkeypatch.setattr(fault_response, "TABLE_TOLERANCE", -1.0)  # no table passes
+    fr = FaultResponse(ObserverRuntime(sc, nominal).core.designed)
+    assert not fr.tabulated
+    assert np.array_equal(fr._grid[3], fr.exact(3 * GRID_STEP_HZ))  # the dense solve's
+
+
+def _direct_tone_energy(t, sig, f):
+    """Energy of sig (W, channels) explained by [1, cos, sin] at f, by explicit regressors."""
+    w = 2.0 * math.pi * f * (t - t[0])
+    R = np.column_stack([np.ones_like(w), np.cos(w), np.sin(w)])
+    coef = np.linalg.lstsq(R, sig, rcond=None)[0]
+    return float(np.sum((R @ coef) ** 2))
+
+
+def test_tone_energy_equals_explicit_least_squares():
+    rng = np.random.default_rng(7)
+    t = 2.0 + 0.005 * np.arange(300)
+    sigs = rng.standard_normal((3, 3, 300)) + 0.5  # (K, channel, W), with a mean
+    sigs[1] += 2.0 * np.sin(2 * math.pi * 4.2 * t)
+    f = [1.3, 4.2, 9.7]
+    got = _ToneEnergy(t, sigs)(f)
+    for k in range(3):
+        const = float(np.sum(sigs[k].sum(axis=1) ** 2)) / t.size  # left out: f-independent
+        want = _direct_tone_energy(t, sigs[k].T, f[k])
+        assert -got[k] + const == pytest.approx(want, rel=1e-9)
+
+
+def test_golden_batched_equals_one_problem_at_a_time():
+    centres = [0.3, 1.7, 2.05]
+    def fun(xs):
+        return [(x - c) ** 2 for x, c in zip(xs, centres, strict=True)]
+    lo, hi = np.array([0.0, 1.5, 2.0]), np.array([1.0, 2.5, 2.1])
+    batched = _golden(fun, lo, hi)
+    for k, c in enumerate(centres):
+        alone = _golden(lambda xs, c=c: [(xs[0] - c) ** 2], lo[k : k + 1], hi[k : k + 1])
+        assert batched[k] == alone[0]
+        assert abs(batched[k] - c) < 0.01 * (hi[k] - lo[k])
+
+
+def test_tone_fits_equal_the_explicit_regressor_least_squares(diagnoser):
+    d = diagnoser
+    rng = np.random.default_rng(11)
+    t = 1.0 + d.dt * np.arange(d.W)
+    ys = rng.standard_normal((d.W, d.nu))
+    ps = rng.standard_normal((d.W, d.nu, d.nu))
+    ys[:, 1] += 3.0 * np.cos(2 * math.pi * 6.1 * t)
+    tones = [(f, d.response.at(f)) for f in (2.4, 6.1)]
+    zs = ys[:, :, None] + ps
+    energy = np.stack([np.full(d.nu, np.sum(ys * ys)), np.sum(zs * zs, axis=(0, 1))], axis=1)
+    alphas, rss = d._tone_fits(t, ys, zs, energy, tones)
+    for m, (f, T) in enumerate(tones):
+        for i in range(d.nu):
+            R = d._tone_regressors(t, T[:, i], f)
+            for v, target in enumerate((ys, zs[:, :, i])):
+                coef, want = _lstsq(R, target.ravel())
+                assert alphas[m, i, v] == pytest.approx(complex(coef[0], coef[1]), rel=1e-9)
+                assert rss[m, i, v] == pytest.approx(want, rel=1e-9)
+
+
+def test_frequencies_finds_each_tone_once(diagnoser):
+    d = diagnoser
+    rng = np.random.default_rng(5)
+    t = 1.0 + d.dt * np.arange(d.W)
+    ys = 0.3 * rng.standard_normal((d.W, d.nu))
+    ys[:, 0] += 4.0 * np.sin(2 * math.pi * 3.13 * t)  # every signal sees it: one candidate
+    ps = 0.01 * rng.standard_normal((d.W, d.nu, d.nu))
+    ps[:, 2, 1] += 6.0 * np.sin(2 * math.pi * 7.61 * t)  # only surface 1's solid signal
+    found = sorted(d._frequencies(t, ys, ps))
+    assert len(found) == 2
+    assert abs(found[0] - 3.13) < 0.02 and abs(found[1] - 7.61) < 0.02
+
+
+def test_band_without_enough_periodogram_bins_is_refused(base):
+    sc, (nominal, _) = base
+    designed = ObserverRuntime(sc, nominal).core.designed
+    with pytest.raises(DiagnosisError, match="f_min"):
+        Diagnoser(designed, DiagnosisParams(f_min=5.0, f_max=5.1))
