@@ -24,6 +24,10 @@ from gra_plant.fe_model import FeModel, free_free_modes, mass_properties
 from gra_plant.nastran import read_bulk, read_h5_matrices
 from gra_sil import gustcli
 
+# The first test pays the DLM build when the design cache is cold (27 s here when quiet, up to
+# 2 min on a loaded machine): more than the suite's default limit per test.
+pytestmark = pytest.mark.timeout(600)
+
 ROOT = Path(__file__).resolve().parents[1]
 DC3 = ROOT / "models" / "dc3.yaml"
 FEM = ROOT / "models" / "dc3" / "fem"

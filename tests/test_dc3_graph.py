@@ -13,7 +13,8 @@ from gra_contract.topics import LOADS, TOPICS
 from gra_sil.loop import run as run_loop
 from graphrun import assert_rows_equal, run_graph
 
-pytestmark = pytest.mark.graph
+# A cold design cache adds the DLM build (see tests/test_dc3.py).
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
 
 SCENARIO = Path(__file__).resolve().parents[1] / "models" / "scenarios" / "dc3_gust.yaml"
 
