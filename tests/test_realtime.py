@@ -148,3 +148,30 @@ def test_fifo_thread_covers_new_threads_is_undone_and_children_can_reset():
     assert seen["thread"] == os.SCHED_FIFO
     assert seen["child"] == os.SCHED_OTHER
     assert seen["after"] == os.SCHED_OTHER
+
+
+_BACKGROUND = """
+import json, os
+from gra_ros.realtime import yield_to_graph
+os.setsid()
+yield_to_graph(12)
+group = open("/proc/self/autogroup").read() if os.path.exists("/proc/self/autogroup") else ""
+print(json.dumps([os.nice(0), group]))
+"""
+
+
+def test_yield_to_graph_sets_the_process_and_its_session_group_nice():
+    out = subprocess.run([sys.executable, "-c", _BACKGROUND], capture_output=True, text=True,
+                         check=True, timeout=60)
+    nice, group = json.loads(out.stdout)
+    assert nice == 12
+    if group:  # autogroup scheduling: the session's group yields too
+        assert group.split()[-1] == "12", group
+
+
+@pytest.mark.parametrize("nice", [-1, 20])
+def test_yield_to_graph_refuses_a_level_outside_0_to_19(nice):
+    from gra_ros.realtime import yield_to_graph
+
+    with pytest.raises(ValueError, match="nice: must be 0-19"):
+        yield_to_graph(nice)

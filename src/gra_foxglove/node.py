@@ -11,7 +11,7 @@ Why it cannot slow or block the graph:
 
 * its own process (a viewer's socket, the SDK's queues and this Python loop share nothing with
   a node), in a session of its own (:mod:`gra_sil.viewer`), which lowers its priority to
-  :data:`NICE` once it listens (:func:`lower_priority`);
+  :data:`NICE` once it listens (:func:`gra_ros.realtime.yield_to_graph`);
 * best-effort subscriptions (:data:`VIEWER_QOS`): a reliable writer never waits for a
   best-effort reader's acknowledgement, neither during the run nor in a node's final
   wait for its data to be acknowledged; when this process falls behind, DDS overwrites the
@@ -31,7 +31,6 @@ SIGINT/SIGTERM, or when the bringup dies.
 from __future__ import annotations
 
 import json
-import os
 import struct
 import sys
 from pathlib import Path
@@ -59,6 +58,7 @@ from gra_foxglove.server import (
 from gra_ros.client import release
 from gra_ros.messages import qos_profile
 from gra_ros.node import EXIT_SETUP, Housekeeping, exit_now
+from gra_ros.realtime import yield_to_graph
 from gra_ros.shm import OrphanCleanup
 
 #: What the bridge's readers ask for: best effort, so no writer ever waits for them; a short
@@ -135,17 +135,6 @@ class BridgeNode(Node):
             self.destroy_subscription(self.subs.pop(topic))
 
 
-def lower_priority(nice: int = NICE) -> None:
-    """Yield the CPU to the graph: ``nice``, for this process and for its session's
-    scheduling group (Linux schedules by session, "autogroup", before it looks at nice
-    values, and every node has a session of its own)."""
-    os.nice(max(0, nice - os.nice(0)))
-    try:
-        Path("/proc/self/autogroup").write_text(str(nice))
-    except OSError:  # no autogroup scheduling here: nice is what counts
-        pass
-
-
 def main(argv: list[str] | None = None) -> int:
     """Serve until SIGINT/SIGTERM (rclpy's own handlers end the context; the parent-death
     signal is a SIGTERM); exit status 2 if the server cannot listen."""
@@ -155,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     executor = EventsExecutor()
     try:
         node = BridgeNode()
-        lower_priority()
+        yield_to_graph(NICE)
         executor.add_node(node)
         housekeeping = Housekeeping()
         while rclpy.ok():

@@ -158,6 +158,30 @@ def normal_scheduling() -> None:
         pass
 
 
+def yield_to_graph(nice: int) -> None:
+    """Make the calling process a background one, at ``nice`` (0-19), for the process and its
+    session's scheduling group.
+
+    Linux schedules by session ("autogroup") before it looks at nice values, and every node of
+    a run has a session of its own, so nice alone would leave a helper process (a figure
+    worker, a viewer bridge) an equal share against each node; the group's own nice level is
+    what makes it yield.  Call it in a process that leads its own session.
+
+    Raises
+    ------
+    ValueError
+        If ``nice`` is outside 0-19.
+    """
+    if not 0 <= nice <= 19:
+        raise ValueError(f"nice: must be 0-19, got {nice}")
+    os.nice(max(0, nice - os.nice(0)))
+    try:
+        with open("/proc/self/autogroup", "w") as fh:
+            fh.write(str(nice))
+    except OSError:  # no autogroup scheduling here (or not Linux): nice is what counts
+        pass
+
+
 def apply_realtime(settings: RealtimeSettings) -> list[str]:
     """Apply ``settings`` to every thread of this process; one line per refusal.
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from gra_analysis.progress import Progress
 from gra_contract.scenario import CONTROLLERS, ScenarioError, resolve_scenario_path
 from gra_ros.env import pick_domain_id
+from gra_ros.realtime import yield_to_graph
 
 CASES: tuple[str, ...] = ("normal", "loe", "lip", "ofc", "midflight")
 
@@ -103,18 +104,9 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
 
 
 def _lower_priority() -> None:
-    """Make the drawing worker yield to the graph runs.
-
-    Linux schedules by session ("autogroup") before it looks at nice values, and every node of a
-    run has a session of its own, so nice alone would leave the worker an equal share against
-    each node.  The worker therefore takes a session of its own and lowers that group's priority.
-    """
+    """Make the drawing worker yield to the graph runs: a session of its own, at nice 19."""
     os.setsid()
-    os.nice(19)
-    try:
-        Path("/proc/self/autogroup").write_text("19")
-    except OSError:  # no autogroup scheduling here (or not Linux): nice is what counts
-        pass
+    yield_to_graph(19)
 
 
 def reproduce(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
