@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from gra_contract.scenario import CONTROLLERS, Scenario, ScenarioError
+from gra_plant.gust import H_MAX, H_MIN
 
 #: Public E190-class masses (kg) and maximum operating altitude (m) for F_g.
 CLASS_MASSES = {"mtow": 51800.0, "mlw": 44000.0, "mzfw": 40900.0, "zmo": 12497.0}
@@ -42,10 +43,6 @@ class SweepResult:
         return c, float(self.gradients[i]), float(self.peaks[c][load][i])
 
 
-#: The CS-25.341(a) range of gust gradients (m).
-H_RANGE = (9.0, 107.0)
-
-
 def parse_range(text: str) -> np.ndarray:
     """``"9:107:10"`` -> 9, 19, ..., 99, 107 (the end is always included)."""
     from gra_sil.campaign.axes import inclusive_range
@@ -60,10 +57,10 @@ def parse_range(text: str) -> np.ndarray:
         raise ScenarioError(f"--H: expected START:STOP:STEP with STEP > 0, got {text!r}")
     else:
         values = np.array(inclusive_range(*parts))
-    outside = values[(values < H_RANGE[0]) | (values > H_RANGE[1])]
+    outside = values[(values < H_MIN) | (values > H_MAX)]
     if outside.size:
-        raise ScenarioError(f"--H: CS-25 gust gradients lie in [{H_RANGE[0]:g}, "
-                            f"{H_RANGE[1]:g}] m, got {outside[0]:g} in {text!r}")
+        raise ScenarioError(f"--H: CS-25 gust gradients lie in [{H_MIN:g}, "
+                            f"{H_MAX:g}] m, got {outside[0]:g} in {text!r}")
     return values
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from gra_contract.config import load, setting
 from gra_contract.scenario import FaultEvent, ScenarioError
+from gra_plant.gust import H_MAX, H_MIN
 
 #: ``noise.seed: per_case`` / ``gust.seed: per_case``: a seed drawn from the campaign seed and
 #: the case index (so each case has its own noise or turbulence, the same on every worker).
@@ -61,9 +62,9 @@ class Axis:
 
 
 _PERTURB = dict(dim="fraction", gt=-0.9, le=10.0)
-#: Every axis but ``fault`` (the CS-25.341(a) gradient range is 9-107 m).
+#: Every axis but ``fault`` (the gradient within CS-25.341(a)'s range).
 AXES: dict[str, Axis] = {a.name: a for a in (
-    Axis("gust.H", "length", ge=9.0, le=107.0, gust_kinds=("cs25",), unit="m"),
+    Axis("gust.H", "length", ge=H_MIN, le=H_MAX, gust_kinds=("cs25",), unit="m"),
     Axis("gust.F_g", "fraction", gt=0.0, le=1.0, gust_kinds=("cs25",)),
     Axis("gust.altitude", "length", ge=0.0, le=20000.0, gust_kinds=("cs25",), unit="m"),
     Axis("gust.t_start", "time", ge=0.0,
