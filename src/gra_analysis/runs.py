@@ -349,12 +349,43 @@ def _load_npz(path: Path) -> Run:
             contents = {name: z[name] for name in z.files}
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise RunError(f"{path}: not a readable .npz file ({exc})") from None
+    arrays = {name: (contents[f"{name}:fields"].tolist(), arr)
+              for name, arr in contents.items()
+              if not name.endswith(":fields") and f"{name}:fields" in contents}
+    scenario: dict[str, Any] = {}
+    if "scenario_json" in contents:
+        try:
+            scenario = json.loads(str(contents["scenario_json"]))
+        except json.JSONDecodeError as exc:
+            raise RunError(f"{path.name}: scenario_json is not valid JSON ({exc})") from None
+    controller = str(contents["controller"]) if "controller" in contents else None
+    return run_from_arrays(path, arrays, scenario, controller)
+
+
+def run_from_arrays(path: Path, arrays: Mapping[str, tuple[Sequence[str], np.ndarray]],
+                    scenario: Mapping[str, Any], controller: str | None) -> Run:
+    """The :class:`Run` of a monolithic run's topics, as its ``.npz`` loads: for a loop
+    result in memory (a campaign's run) as for the file.
+
+    Parameters
+    ----------
+    path : path
+        The run's file name (it need not exist; the controller is guessed from it if
+        ``controller`` is ``None``).
+    arrays : mapping
+        Topic key -> (field names, rows); a topic without rows is noted as empty.
+    scenario : mapping
+        The scenario as recorded (``Scenario.to_dict``).
+    controller : str or None
+
+    Raises
+    ------
+    RunError
+        If no topic has rows.
+    """
     topics: dict[str, Signal] = {}
     empty: list[str] = []
-    for name, arr in contents.items():
-        if name.endswith(":fields") or f"{name}:fields" not in contents:
-            continue
-        fields = tuple(str(f) for f in contents[f"{name}:fields"].tolist())
+    for name, (fields, arr) in arrays.items():
         data = np.asarray(arr, dtype=np.float64)
         if data.ndim != 2 or data.shape[0] == 0:
             empty.append(name)
@@ -364,15 +395,8 @@ def _load_npz(path: Path) -> Run:
         raise RunError(
             f"{path.name}: no gra-sil topics (a run .npz has '<key>' and '<key>:fields' arrays)"
         )
-    scenario: dict[str, Any] = {}
-    if "scenario_json" in contents:
-        try:
-            scenario = json.loads(str(contents["scenario_json"]))
-        except json.JSONDecodeError as exc:
-            raise RunError(f"{path.name}: scenario_json is not valid JSON ({exc})") from None
-    controller = str(contents["controller"]) if "controller" in contents else None
     run = Run(
-        path=path, source="npz", topics=topics, scenario=scenario,
+        path=path, source="npz", topics=topics, scenario=dict(scenario),
         controller=(controller or _guess_controller(path)).lower(),
         dt=_dt(scenario, {}, topics), empty_topics=tuple(empty),
     )

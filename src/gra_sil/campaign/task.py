@@ -125,15 +125,11 @@ def _loop_metrics(run: Any, options: TaskOptions) -> dict[str, float]:
 
 def in_memory_run(result: Any) -> Any:
     """A :class:`gra_analysis.runs.Run` of a loop result, as its ``.npz`` would load."""
-    from gra_analysis import runs
+    from gra_analysis.runs import run_from_arrays
 
-    topics = {key: runs.Signal(key, tuple(result.fields[key]), np.asarray(arr, dtype=float))
-              for key, arr in result.arrays.items() if arr.ndim == 2 and arr.shape[0]}
-    run = runs.Run(path=Path(f"{result.scenario.file_stem}-{result.controller}.npz"),
-                   source="npz", topics=topics, scenario=result.scenario.to_dict(),
-                   controller=result.controller, dt=result.scenario.dt)
-    run.fault_changes = runs._fault_changes(run)  # noqa: SLF001 - the one truth-topic reading
-    return run
+    arrays = {key: (result.fields[key], arr) for key, arr in result.arrays.items()}
+    return run_from_arrays(Path(f"{result.scenario.file_stem}-{result.controller}.npz"),
+                           arrays, result.scenario.to_dict(), result.controller)
 
 
 def scenario_file(scenario: Scenario) -> dict[str, Any]:
