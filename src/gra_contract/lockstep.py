@@ -111,7 +111,11 @@ class StepError(RuntimeError):
 
 
 def check_step(topic: Topic, row: np.ndarray, expected_k: int) -> None:
-    """Raise :class:`StepError` unless ``row`` is for step ``expected_k``."""
-    k = int(row[0])
-    if k != expected_k or row[0] != k:
+    """Raise :class:`StepError` unless ``row`` is for step ``expected_k``.
+
+    One comparison of the float with the int (it is exact: a step is far below 2^53), so a
+    NaN step is refused like any other wrong one.  Per-step code may make the same comparison
+    itself on several rows and call this only to raise.
+    """
+    if row[0] != expected_k:
         raise StepError(f"{topic.name}: expected step {expected_k}, got {row[0]:g}")

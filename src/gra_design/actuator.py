@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 
 from gra_contract.config import load, setting, validate
-from gra_design.scalar import clip
 
 
 class ActuatorError(ValueError):
@@ -125,17 +124,18 @@ def servo_stepper(params: Any, dt: float) -> Callable[[list[float], list[float]]
     expm1, copysign = math.expm1, math.copysign
 
     def advance(delta: list[float], command: list[float]) -> list[float]:
+        # Comparisons written out (no abs, min, max calls): the same floats, NaN included.
         out = []
         for d, u in zip(delta, command, strict=True):
             err = u - d
-            mag = abs(err)
-            if mag <= e_star:  # linear lag
-                change = -err * lag
+            if -e_star <= err <= e_star:  # linear lag
+                x = d - err * lag
             else:  # at the rate limit for t1, then (if t1 < dt) the lag from e*
+                mag = abs(err)
                 t1 = (mag - e_star) / rate
                 travel = full if t1 >= dt else (mag - e_star) - e_star * expm1(-w * (dt - t1))
-                change = copysign(travel, err)
-            out.append(min(max(d + change, -stop), stop))
+                x = d + copysign(travel, err)
+            out.append(stop if x > stop else (-stop if x < -stop else x))
         return out
 
     return advance
@@ -170,8 +170,13 @@ def follow_stepper(params: ActuatorParams,
     stop = params.max_deflection
 
     def move(previous: list[float], target: list[float]) -> list[float]:
-        return [clip(p + clip(t - p, -step, step), -stop, stop)
-                for p, t in zip(previous, target, strict=True)]
+        out = []
+        for p, t in zip(previous, target, strict=True):
+            # clip(x, lo, hi) of gra_design.scalar written out (bounds are numbers, lo < hi)
+            c = t - p
+            x = p + (-step if c < -step else (step if c > step else c))
+            out.append(-stop if x < -stop else (stop if x > stop else x))
+        return out
 
     return move
 
