@@ -82,14 +82,16 @@ from typing import Any
 import numpy as np
 
 from gra_contract.config import load, setting, validate
-from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS, SENSOR_FIELDS, SURFACES
+from gra_contract.topics import SENSOR_FIELDS
 from gra_controller.adaptive_laws import AdaptiveGains
 from gra_controller.base import (
     checked_vector,
     command_limit,
     model_row,
+    non_finite_entry,
     sensor_index,
 )
+from gra_controller.ofc_counter import OscillationCounter
 from gra_controller.reference import (
     ReferenceDesign,
     ReferenceModel,
@@ -101,6 +103,8 @@ from gra_design.cache import cached_design
 from gra_design.design_model import TRACKED, DesignModel, SampledDesign, checked_design_args
 from gra_design.linear import DesignError, all_finite, dlyap
 from gra_design.scalar import clip
+
+_F64 = np.dtype(np.float64)
 
 
 class ControllerError(DesignError):
@@ -358,13 +362,8 @@ class FTCController:
         # (sensors, x_hat, surfaces): properties of dm, read once.
         self._sizes = (len(SENSOR_FIELDS), dm.n_p, dm.n_u)
         self._n_x = dm.n_x
-        self._counter = None
-        if designed.params.counter_ofc and dm.servo is not None:
-            from gra_controller.ofc_counter import OscillationCounter
-
-            self._counter = OscillationCounter(
-                dm, designed.dt, dm.servo.max_rate, designed.params.counter_rate_share,
-                feedback=(designed.reference.G, designed.N_alloc, designed.params.alloc_eps))
+        self._counter = (OscillationCounter.for_ftc(designed)
+                         if designed.params.counter_ofc and dm.servo is not None else None)
         self.reset()
 
     @classmethod
@@ -428,14 +427,7 @@ class FTCController:
 
     def gain_norms(self) -> dict[str, float]:
         """Frobenius norms of the gains and of their departures from the initial values."""
-        d = self.designed
-        return {
-            "G_e": float(np.linalg.norm(self.G_e)), "G_m": float(np.linalg.norm(self.G_m)),
-            "G_f": float(np.linalg.norm(self.G_f)), "G_d": float(np.linalg.norm(self.G_d)),
-            "dG_e": float(np.linalg.norm(self.G_e - d.G_e0)),
-            "dG_m": float(np.linalg.norm(self.G_m - d.G_m0)),
-            "dG_f": float(np.linalg.norm(self.G_f - d.G_f0)),
-        }
+        return self.gains.norms()
 
     def health(self) -> dict[str, str]:
         """The fallback state for ``/diagnostics``: ``fallback`` (``true``/``false``) and, once
@@ -461,33 +453,6 @@ class FTCController:
         """
         return np.array(self.gains.allocate(*(np.asarray(a, dtype=float).tolist()
                                               for a in (l_hat, v, fa_hat))))
-
-    def _counter_ofc(self, k: int, diagnosis: np.ndarray | None, l_list: list[float],
-                     f_list: list[float]) -> list[float] | None:
-        """The counter-command of an identified OFC, or ``None``.
-
-        With an OFC identified on surface ``s`` (confidence at least ``counter_confidence``),
-        the oscillation is handled by the counter-command instead of the fault compensation:
-        ``f_s`` is set to 0 (the sine has no mean; compensating the estimator's lagging copy
-        of it moved the other surfaces out of phase), and a solid OFC's surface is treated as
-        dead (``l_s = 0``: it ignores commands).  ``l_list``, ``f_list`` are changed in place.
-        """
-        if diagnosis is None or self._counter is None:
-            return None
-        n = len(DIAGNOSIS_PER_SURFACE)
-        liquid, solid_code = FAULT_KINDS["ofc_liquid"], FAULT_KINDS["ofc_solid"]
-        if max(diagnosis[::n].tolist()) < liquid:  # the usual case: no oscillation named
-            return None
-        for s in range(self._sizes[2]):
-            kind, conf, _, _, amp, freq, phase, _ = diagnosis[n * s : n * (s + 1)].tolist()
-            if (int(kind) in (liquid, solid_code)
-                    and conf >= self.designed.params.counter_confidence):
-                solid = int(kind) == solid_code
-                f_list[s] = 0.0
-                if solid:
-                    l_list[s] = 0.0
-                return self._counter.command(s, solid, amp, freq, phase, k * self.designed.dt)
-        return None
 
     def _checked(self, y_meas: Any, x_hat: Any) -> tuple[np.ndarray, np.ndarray]:
         """``y_meas`` (10) and ``x_hat`` (n_p) as float arrays; a size test and one sum each,
@@ -518,13 +483,10 @@ class FTCController:
                 value = checked_vector(name, value, n_u, ControllerError, finite=False)
             lists.append(value.tolist())
         l_list, f_list = lists
-        if not (math.isfinite(sum(l_list)) and math.isfinite(sum(f_list))):
-            for name, values in (("l_hat", l_list), ("fa_hat", f_list)):
-                bad = next((i for i, v in enumerate(values) if not math.isfinite(v)), None)
-                if bad is not None:
-                    self._fall_back(k, f"non-finite fault estimate {name}[{SURFACES[bad]}] = "
-                                       f"{values[bad]}")
-                    return [1.0] * n_u, [0.0] * n_u, False
+        bad = non_finite_entry(l_hat=l_list, fa_hat=f_list)
+        if bad is not None:
+            self._fall_back(k, f"non-finite fault estimate {bad}")
+            return [1.0] * n_u, [0.0] * n_u, False
         return [clip(v, 0.0, 1.0) for v in l_list], f_list, True
 
     def step(
@@ -539,12 +501,10 @@ class FTCController:
         """One control step (module docstring); returns ``(u_cmd, reference_row)``.
 
         ``diagnosis`` (the fields of ``/gra/observer/diagnosis``), when it names an identified
-        OFC, adds the counter-command of :meth:`_counter_ofc`.
+        OFC, adds its counter-command (:meth:`.OscillationCounter.respond`).
 
         The row follows ``REFERENCE_FIELDS``; its ``x_c`` entries are the integral states for
-        the next step (after this step's integration), as :attr:`x_c` then returns.  Every
-        product goes into a preallocated buffer, in the order of the module docstring's
-        formulas.
+        the next step (after this step's integration), as :attr:`x_c` then returns.
 
         Raises
         ------
@@ -555,11 +515,53 @@ class FTCController:
         if x_hat is None or l_hat is None or fa_hat is None:
             raise ControllerError("the FTC controller needs x_hat, l_hat and fa_hat from the "
                                   "observer")
-        d = self.designed
-        p = d.params
         y_all, x_hat = self._checked(y_meas, x_hat)
         l_list, f_list, usable = self._estimates(k, l_hat, fa_hat)
-        u_ff = self._counter_ofc(k, diagnosis, l_list, f_list) if usable else None
+        u, theta_m, q_m, alpha_m = self._law(k, y_all, x_hat, l_list, f_list, usable, diagnosis)
+        return np.array(u), model_row(theta_m, q_m, alpha_m, self._r_list, self._x_c)
+
+    def step_rows(self, k: int, t: float, sensors: np.ndarray, state: np.ndarray,
+                  faults: np.ndarray, diagnosis: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` on contract rows ``[k, t, fields...]`` of the sensors, the observer's
+        state and fault estimates (and diagnosis); returns the command and reference rows.
+
+        The checks of :meth:`step` cost more than the law, so rows of the contract's sizes are
+        checked by one sum (any NaN or inf makes it non-finite); anything else goes through
+        the checks of :meth:`step`, with their messages.
+        """
+        n_y, n_p, n_u = self._sizes
+        if (sensors.shape == (2 + n_y,) and state.shape == (2 + n_p,)
+                and faults.shape == (2 + 2 * n_u,) and sensors.dtype is _F64
+                and state.dtype is _F64
+                and math.isfinite(sensors.dot(sensors) + state.dot(state))):
+            y_all, x_hat = sensors[2:], state[2:]
+            est = faults.tolist()
+            l_list, f_list = est[2 : 2 + n_u], est[2 + n_u :]
+            if math.isfinite(sum(est)):  # clip(v, 0, 1) written out (finite values)
+                l_list, usable = [0.0 if v < 0.0 else (1.0 if v > 1.0 else v) for v in l_list], True
+            else:
+                l_list, f_list, usable = self._estimates(k, l_list, f_list)
+        else:
+            y_all, x_hat = self._checked(sensors[2:], state[2:])
+            l_list, f_list, usable = self._estimates(k, faults[2 : 2 + n_u], faults[2 + n_u :])
+        u, theta_m, q_m, alpha_m = self._law(k, y_all, x_hat, l_list, f_list, usable,
+                                             None if diagnosis is None else diagnosis[2:])
+        return (np.array([k, t, *u]),
+                model_row(theta_m, q_m, alpha_m, self._r_list, self._x_c, head=(k, t)))
+
+    def _law(self, k: int, y_all: np.ndarray, x_hat: np.ndarray, l_list: list[float],
+             f_list: list[float], usable: bool, diagnosis: np.ndarray | None
+             ) -> tuple[list[float], float, float, float]:
+        """The law of the module docstring on checked inputs (Eqs. 15-17, the allocation,
+        Eqs. 22-25, M of Eq. 5): the commands and M's outputs ``theta_m, q_m, alpha_m``;
+        ``x_c`` and the last command advanced.  Every product goes into a preallocated
+        buffer, in the order of the module docstring's formulas."""
+        d = self.designed
+        p = d.params
+        # An identified OFC: its counter-command (l_list, f_list changed in place).
+        u_ff = (None if diagnosis is None or self._counter is None or not usable else
+                self._counter.respond(diagnosis, p.counter_confidence, l_list, f_list, k * d.dt))
         # w_hat = D_p (y_s - C_s x_hat) with D_p folded into both products (two dots).
         self.w_hat = w_hat = float(self._Dp_S.dot(y_all) - self._Dp_C.dot(x_hat[: self._n_x]))
         if not math.isfinite(w_hat):
@@ -582,7 +584,8 @@ class FTCController:
         if p.probe_amplitude > 0.0:
             u_free = [v + p.probe_amplitude * math.sin(2.0 * math.pi * f * k * d.dt)
                       for v, f in zip(u_free, p.probe_frequencies, strict=True)]
-        u = [clip(v, -u_max, u_max) for v in u_free]
+        # clip(v, -u_max, u_max) of gra_design.scalar, written out (no calls; NaN kept)
+        u = [-u_max if v < -u_max else (u_max if v > u_max else v) for v in u_free]
         self.saturated = u[0] != u_free[0] or u[1] != u_free[1] or u[2] != u_free[2]
         if not (p.antiwindup and self.saturated):
             if not self.fallback:
@@ -592,6 +595,5 @@ class FTCController:
             self._x_c = [xc + d.dt * (ri - y_all[j])
                          for xc, ri, j in zip(self._x_c, self._r_list, self._yr, strict=True)]
         theta_m, q_m, alpha_m = self.ref.advance(w_hat)
-        row = model_row(theta_m, q_m, alpha_m, self._r_list, self._x_c)
         self._u_prev = u
-        return np.array(u), row
+        return u, theta_m, q_m, alpha_m

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from gra_design.scalar import positive_part, solve_spd3
+from gra_design.scalar import solve_spd3
 
 #: The four gains, in their order in ``W``.
 GAINS: tuple[str, ...] = ("G_e", "G_m", "G_f", "G_d")
@@ -69,17 +69,26 @@ class AdaptiveGains:
         self._D = np.zeros((n_u, width), order="F")
         self._D_next = np.empty((n_u, width), order="F")
         self._outer = np.empty((n_u, width), order="F")
+        self._outer_T = self._outer.T  # C-ordered
+        self._scale = np.empty((2, 1))
         self._sq = np.empty(n_u * width)
         self._flat_starts = n_u * self._starts
+        self._flat_blocks = [slice(n_u * b.start, n_u * b.stop) for b in self._blocks]
         self.z = np.zeros(width)
         self.z[-1] = 1.0
         self.e, self.x_m, self.f_m = (self.z[self._blocks[i]] for i in range(3))
         self._ex = self.z[: 2 * n_p].reshape(2, n_p)  # [e; x_m] as rows
         self._reg = np.empty(width)  # a * [P e; P x_m; f_m; 1]
         self._P_ex = self._reg[: 2 * n_p].reshape(2, n_p)
+        # Views made once: a view costs about as much as the small product it feeds.
+        self._Pe, self._Px = self._P_ex
+        self._reg_f, self._reg_col = self._reg[self._blocks[2]], self._reg[:, None]
         self.rho = np.zeros(n_u)
         self._rho = np.empty(n_u)
+        self._rho_row = self._rho[None, :]
         self._u_nom = np.empty(n_u)
+        # The two buffers of D, each with its flat (column-major) view for the block norms.
+        self._flats = {id(D): D.ravel(order="F") for D in (self._D, self._D_next)}
         if n_u != 3:
             raise ValueError(f"the FTC law is written for the contract's three surfaces, got "
                              f"{n_u} inputs")
@@ -88,6 +97,8 @@ class AdaptiveGains:
         dt = d.dt
         self._keep = 1.0 - dt * p.sigma
         self._rates = (dt * p.gamma_e, dt * p.gamma_m, dt * p.gamma_f, dt * p.gamma_d)
+        self._reg[-1] = self._rates[3]  # the constant regressor of G_d, never overwritten
+        self._ridge = (p.alloc_eps, p.trust_gain, p.trust_f0, p.trust_f1)
         self._radius = (p.radius * float(np.linalg.norm(d.G_e0)),
                         p.radius * float(np.linalg.norm(d.G_m0)), 1.0, p.u_max)
 
@@ -108,6 +119,18 @@ class AdaptiveGains:
     def G_d(self) -> np.ndarray:
         return self.W[:, -1]
 
+    def norms(self) -> dict[str, float]:
+        """Frobenius norms of the gains and of their departures from the initial values."""
+        d = self._d
+        G_e, G_m, G_f, G_d = self.G_e, self.G_m, self.G_f, self.G_d
+        return {
+            "G_e": float(np.linalg.norm(G_e)), "G_m": float(np.linalg.norm(G_m)),
+            "G_f": float(np.linalg.norm(G_f)), "G_d": float(np.linalg.norm(G_d)),
+            "dG_e": float(np.linalg.norm(G_e - d.G_e0)),
+            "dG_m": float(np.linalg.norm(G_m - d.G_m0)),
+            "dG_f": float(np.linalg.norm(G_f - d.G_f0)),
+        }
+
     def reset(self) -> None:
         """Back to the initial gains of Theorem 2 (``G_d = 0``)."""
         self.W[:] = self._W0
@@ -118,7 +141,7 @@ class AdaptiveGains:
     def command(self) -> np.ndarray:
         """``u_nom = G_e e + G_m x_m + (G_f - G_f(0)) f_m + G_d`` (Eq. 17) from :attr:`z`, into a
         buffer that the next call overwrites."""
-        np.matmul(self.W, self.z, out=self._u_nom)
+        np.dot(self.W, self.z, out=self._u_nom)
         return self._u_nom
 
     def allocate(self, l_hat: list[float], v: list[float],
@@ -127,21 +150,25 @@ class AdaptiveGains:
         of :mod:`gra_controller.adaptive`).
 
         Three unknowns, so written out on floats: the matrix is symmetric positive definite
-        (``N`` is, and the ridge keeps a dead surface's row), solved by Cholesky.
+        (``N`` is, and the ridge keeps a dead surface's row), solved by Cholesky.  The ridge
+        ``lambda_i = N_ii (eps (1 - l_i)^2 + g_t ((|f_i| - f_0)_+ / f_1)^2)`` is unrolled per
+        surface (no generator, no calls: a few hundred ns).
         """
-        p = self._d.params
         n00, n01, n02, n11, n12, n22 = self._N6
+        eps, gain, f0, f1 = self._ridge
         l0, l1, l2 = l_hat
         v0, v1, v2 = v
-        r0, r1, r2 = (
-            n_ii * (p.alloc_eps * (1.0 - li) * (1.0 - li) + p.trust_gain * ex * ex)
-            for n_ii, li, ex in zip(
-                (n00, n11, n22), l_hat,
-                [positive_part(abs(f) - p.trust_f0) / p.trust_f1 for f in fa_hat], strict=True)
-        )
+        a0, a1, a2 = (abs(fa_hat[0]) - f0, abs(fa_hat[1]) - f0, abs(fa_hat[2]) - f0)
+        # (x)_+ as numpy's maximum(x, 0): NaN kept, -0.0 made 0.0 (gra_design.scalar)
+        x0 = (a0 if (a0 > 0.0 or a0 != a0) else 0.0) / f1
+        x1 = (a1 if (a1 > 0.0 or a1 != a1) else 0.0) / f1
+        x2 = (a2 if (a2 > 0.0 or a2 != a2) else 0.0) / f1
         return solve_spd3(
-            l0 * n00 * l0 + r0, l0 * n01 * l1, l0 * n02 * l2,
-            l1 * n11 * l1 + r1, l1 * n12 * l2, l2 * n22 * l2 + r2,
+            l0 * n00 * l0 + n00 * (eps * (1.0 - l0) * (1.0 - l0) + gain * x0 * x0),
+            l0 * n01 * l1, l0 * n02 * l2,
+            l1 * n11 * l1 + n11 * (eps * (1.0 - l1) * (1.0 - l1) + gain * x1 * x1),
+            l1 * n12 * l2,
+            l2 * n22 * l2 + n22 * (eps * (1.0 - l2) * (1.0 - l2) + gain * x2 * x2),
             l0 * (n00 * v0 + n01 * v1 + n02 * v2), l1 * (n01 * v0 + n11 * v1 + n12 * v2),
             l2 * (n02 * v0 + n12 * v1 + n22 * v2))
 
@@ -152,35 +179,37 @@ class AdaptiveGains:
         refused: the gain whose update is not finite.
         """
         d = self._d
-        rho = self._rho
-        np.matmul(d.rho_map, self.e, out=rho)
-        self.rho[:] = rho
+        rho = self.rho
+        np.dot(d.rho_map, self.e, out=rho)
         mag = math.sqrt(rho.dot(rho))
         dz = d.params.deadzone
-        shrink = 0.0 if mag <= dz else 1.0 - dz / mag
         # [P e; P x_m] in one product (P is symmetric), then the normalisations of Eqs. 22-23.
-        ex, P_ex, reg = self._ex, self._P_ex, self._reg
-        np.matmul(ex, d.P_mp, out=P_ex)
-        c_e, c_m, c_f, c_d = self._rates
-        P_ex[0] *= c_e / (d.phi_ref2 + ex[0].dot(P_ex[0]))
-        P_ex[1] *= c_m / (d.phi_ref2 + ex[1].dot(P_ex[1]))
-        f_m = self.f_m
-        np.multiply(f_m, c_f / (d.f_ref2 + f_m.dot(f_m)), out=reg[self._blocks[2]])
-        reg[-1] = c_d
-        rho *= shrink
+        np.dot(self._ex, d.P_mp, out=self._P_ex)
+        c_e, c_m, c_f, _ = self._rates
+        f_m, P_ex, scale = self.f_m, self._P_ex, self._scale
+        scale[0, 0] = c_e / (d.phi_ref2 + self.e.dot(self._Pe))
+        scale[1, 0] = c_m / (d.phi_ref2 + self.x_m.dot(self._Px))
+        np.multiply(P_ex, scale, out=P_ex)  # both rows, each by its own factor
+        np.multiply(f_m, c_f / (d.f_ref2 + f_m.dot(f_m)), out=self._reg_f)
+        np.multiply(rho, 0.0 if mag <= dz else 1.0 - dz / mag, out=self._rho)
         D_new = self._D_next
-        np.multiply(rho[:, None], reg[None, :], out=self._outer)
+        # rho (a r)' as a product of inner dimension 1 into the transposed (C-ordered) view:
+        # each entry is the one rounded product, as numpy's broadcast multiply gives, at a third
+        # of its cost on this column-major layout (a zero may come out with the other sign,
+        # which leaves D + outer unchanged: D never holds -0.0).
+        np.dot(self._reg_col, self._rho_row, out=self._outer_T)
         np.multiply(self._D, self._keep, out=D_new)
         D_new += self._outer
-        flat = D_new.ravel(order="F")  # a view: D_new is column-major
+        flat = self._flats[id(D_new)]
         np.multiply(flat, flat, out=self._sq)
-        norms = np.sqrt(np.add.reduceat(self._sq, self._flat_starts)).tolist()
-        for name, block, norm, radius in zip(GAINS, self._blocks, norms, self._radius,
-                                             strict=True):
+        sums = np.add.reduceat(self._sq, self._flat_starts).tolist()
+        for b, (name, radius) in enumerate(zip(GAINS, self._radius, strict=True)):
+            norm = math.sqrt(sums[b])  # correctly rounded, as numpy's
             if not norm <= radius:
                 if not math.isfinite(norm):
                     return f"adaptive gain {name} diverged (its update is not finite)"
-                D_new[:, block] *= radius / norm  # projection onto the ball around G(0)
+                # projection onto the ball around G(0): the block is a run of the flat view
+                flat[self._flat_blocks[b]] *= radius / norm
         self._D, self._D_next = D_new, self._D
         np.add(self._W0, D_new, out=self.W)
         return None

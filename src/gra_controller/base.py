@@ -10,7 +10,7 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 import numpy as np
 
 from gra_contract.config import setting
-from gra_contract.topics import REFERENCE_FIELDS, SENSOR_FIELDS
+from gra_contract.topics import REFERENCE_FIELDS, SENSOR_FIELDS, SURFACES
 from gra_design.linear import DesignError, as_vector
 
 #: Default command limit (rad): the surface stops.
@@ -31,6 +31,17 @@ def checked_vector(name: str, value: object, size: int, error: type[DesignError]
         return as_vector(name, value, size, finite=finite)
     except DesignError as exc:
         raise error(str(exc)) from None
+
+
+def non_finite_entry(**values: list[float]) -> str | None:
+    """``"name[surface] = value"`` for the first non-finite entry of the per-surface lists
+    ``values`` (in the order given), or ``None`` when all are finite (one sum each)."""
+    for name, vals in values.items():
+        if not math.isfinite(sum(vals)):
+            bad = next((i for i, v in enumerate(vals) if not math.isfinite(v)), None)
+            if bad is not None:
+                return f"{name}[{SURFACES[bad]}] = {vals[bad]}"
+    return None
 
 
 def sensor_index(names: Iterable[str]) -> np.ndarray:
@@ -59,11 +70,12 @@ _IN_ORDER = _MODEL_ROW == list(range(len(_MODEL_ROW)))
 
 
 def model_row(theta_m: float, q_m: float, alpha_m: float, r: list[float],
-              x_c: list[float]) -> np.ndarray:
+              x_c: list[float], head: tuple[float, ...] = ()) -> np.ndarray:
     """:func:`reference_row` of a controller with a reference model, from positional values
-    (the per-step form: no mapping to build)."""
+    (the per-step form: no mapping to build); ``head`` goes first (a contract row's
+    ``k, t``)."""
     values = (theta_m, q_m, alpha_m, r[0], r[1], x_c[0], x_c[1])
-    return np.array(values if _IN_ORDER else [values[i] for i in _MODEL_ROW])
+    return np.array((*head, *values) if _IN_ORDER else [*head, *(values[i] for i in _MODEL_ROW)])
 
 
 def reference_row_without_model(theta_r: float = 0.0, alpha_r: float = 0.0) -> np.ndarray:

@@ -28,9 +28,11 @@ keeps the rest.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
+from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS
 from gra_design.design_model import DesignModel
 from gra_design.linear import DesignError
 
@@ -82,6 +84,39 @@ class OscillationCounter:
         self.effort = float(effort)
         self._key: tuple[int, int, float] | None = None
         self._K = np.zeros(dm.n_u, dtype=complex)
+
+    @classmethod
+    def for_ftc(cls, designed: Any) -> OscillationCounter:
+        """The counter of an FTC design (:class:`gra_controller.adaptive.FTCDesign`): its
+        servo's rate limit, its rate share, and its law at the initial gains as feedback."""
+        dm, p = designed.dm, designed.params
+        return cls(dm, designed.dt, dm.servo.max_rate, p.counter_rate_share,
+                   feedback=(designed.reference.G, designed.N_alloc, p.alloc_eps))
+
+    def respond(self, diagnosis: np.ndarray, confidence: float, l_list: list[float],
+                f_list: list[float], t: float) -> list[float] | None:
+        """The counter-command at time ``t`` of an OFC the diagnosis fields ``diagnosis``
+        identify with at least ``confidence``, or ``None``.
+
+        The oscillation is then handled by the counter-command instead of the FTC's fault
+        compensation: ``f_s`` is set to 0 (the sine has no mean; compensating the estimator's
+        lagging copy of it moved the other surfaces out of phase), and a solid OFC's surface is
+        treated as dead (``l_s = 0``: it ignores commands).  ``l_list``, ``f_list`` are changed
+        in place.
+        """
+        n = len(DIAGNOSIS_PER_SURFACE)
+        liquid, solid_code = FAULT_KINDS["ofc_liquid"], FAULT_KINDS["ofc_solid"]
+        if max(diagnosis[::n].tolist()) < liquid:  # the usual case: no oscillation named
+            return None
+        for s in range(len(l_list)):
+            kind, conf, _, _, amp, freq, phase, _ = diagnosis[n * s : n * (s + 1)].tolist()
+            if int(kind) in (liquid, solid_code) and conf >= confidence:
+                solid = int(kind) == solid_code
+                f_list[s] = 0.0
+                if solid:
+                    l_list[s] = 0.0
+                return self.command(s, solid, amp, freq, phase, t)
+        return None
 
     def gains(self, surface: int, solid: bool, f: float) -> np.ndarray:
         """``K`` (complex, one per surface) with ``U = K D`` (module docstring), cached until

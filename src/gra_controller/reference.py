@@ -322,7 +322,7 @@ class ReferenceModel:
         z, z_next = self._z
         z[n] = w_hat
         out = self._out
-        np.matmul(self._M, z, out=out)
+        np.dot(self._M, z, out=out)
         z_next[:n] = out[:n]
         self._z = [z_next, z]
         self.x_m = z_next[:n]

@@ -69,22 +69,24 @@ class ControllerRuntime:
         """Command and reference rows for the current step; the FTC also takes the observer's
         diagnosis row of the step (an identified OFC is countered)."""
         k = self.k
-        check_step(SENSORS, sensors_row, k)
-        check_step(OBSERVER_STATE, state_row, k)
-        check_step(OBSERVER_FAULTS, faults_row, k)
+        if sensors_row[0] != k or state_row[0] != k or faults_row[0] != k:
+            for topic, row in ((SENSORS, sensors_row), (OBSERVER_STATE, state_row),
+                               (OBSERVER_FAULTS, faults_row)):
+                check_step(topic, row, k)
         t = float(sensors_row[1])
-        if self.mode == "ftc" and diagnosis_row is not None:
-            check_step(OBSERVER_DIAGNOSIS, diagnosis_row, k)
-            u, reference = self.core.step(
-                k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N],
-                faults_row[2 + _N :], diagnosis_row[2:])
+        if self.mode == "ftc":
+            if diagnosis_row is not None:
+                check_step(OBSERVER_DIAGNOSIS, diagnosis_row, k)
+            # Rows in, rows out: the FTC checks and slices them itself (FTCController.step_rows).
+            command, reference = self.core.step_rows(k, t, sensors_row, state_row, faults_row,
+                                                     diagnosis_row)
         else:
-            u, reference = self.core.step(
-                k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N], faults_row[2 + _N :]
-            )
+            u, ref = self.core.step(k, sensors_row[2:], state_row[2:], faults_row[2 : 2 + _N],
+                                    faults_row[2 + _N :])
+            command, reference = _row(k, t, u), _row(k, t, ref)
         # The reference row carries x_c for the next step: the core has already advanced it.
         self.k += 1
-        return _row(k, t, u), _row(k, t, reference)
+        return command, reference
 
     def status(self) -> dict[str, str]:
         """Controller health for /diagnostics: the mode, the gain norms of an adaptive core and

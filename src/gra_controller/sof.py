@@ -47,6 +47,7 @@ from gra_controller.base import (
 from gra_design.cache import cache_root, cached, cached_design
 from gra_design.design_model import DesignModel, checked_design_args
 from gra_design.linear import DesignError, all_finite, spectral_radius
+from gra_design.scalar import clip
 
 _STABILITY_TOL = 1e-6  # rad/s
 _ZETA_MIN = 0.02
@@ -429,5 +430,7 @@ class SOFController(StaticLaw):
         if not (isinstance(y, np.ndarray) and y.shape == (len(SENSOR_FIELDS),)
                 and y.dtype == np.float64 and all_finite(y)):
             y = checked_vector("y_meas", y_meas, len(SENSOR_FIELDS), SOFError)
-        u = np.clip(d.K @ y[d.index], -d.params.u_max, d.params.u_max)
-        return u, self._row.copy()
+        u_max = d.params.u_max
+        # np.clip on three values as floats (gra_design.scalar.clip: numpy's own rule)
+        u = [clip(v, -u_max, u_max) for v in np.dot(d.K, y[d.index]).tolist()]
+        return np.array(u), self._row.copy()

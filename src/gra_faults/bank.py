@@ -73,6 +73,8 @@ class ActuatorBank:
         self._faults = [FaultSpec(s, "none") for s in SURFACES]
         # Per surface, the active fault's truth code and l_i (Eq. 3), read every step.
         self._codes = [(float(f.code), f.effectiveness) for f in self._faults]
+        # (surface, spec) of the surfaces with a fault: the others' target is delta_h itself.
+        self._faulty: list[tuple[int, FaultSpec]] = []
         self._since: list[float | None] = [None] * _N
         self._pending: list[tuple[float, int, FaultSpec]] = []
         self._serial = 0
@@ -150,6 +152,7 @@ class ActuatorBank:
             self._faults[i] = spec
             self._since[i] = effective
             self._codes[i] = (float(spec.code), spec.effectiveness)
+            self._faulty = [(j, f) for j, f in enumerate(self._faults) if f.kind != "none"]
 
     # -- stepping ---------------------------------------------------------------------------
     def step(self, k: int, t: float, u_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -201,18 +204,21 @@ class ActuatorBank:
             raise FaultError(f"step k={k} does not follow the last step k={self._k_last}")
         if not math.isfinite(t) or abs(t - self._t_next) > 1e-6 * self.dt:
             raise FaultError(f"step time t={t:g} s is off the step grid: expected {self._t_next:g}")
-        for i, v in enumerate(u):
-            if not math.isfinite(v):
-                raise FaultError(f"u_cmd[{i}] ({SURFACES[i]}) is not finite: {v:g}")
+        if not math.isfinite(sum(u)):  # one sum; the loop only to name the bad one
+            for i, v in enumerate(u):
+                if not math.isfinite(v):
+                    raise FaultError(f"u_cmd[{i}] ({SURFACES[i]}) is not finite: {v:g}")
         if self._pending:
             self._activate(t)
         dt = self.dt
         healthy = self._servo(self._healthy, u)
         t_end = t + dt
-        target = [
-            spec.target(h, t_end, t if since is None else since)
-            for spec, h, since in zip(self._faults, healthy, self._since, strict=True)
-        ]
+        target = healthy
+        if self._faulty:
+            target = list(healthy)
+            for i, spec in self._faulty:
+                since = self._since[i]
+                target[i] = spec.target(healthy[i], t_end, t if since is None else since)
         prev = self._delta
         delta = self._follow(prev, target)
         self._rate = [(d - p) / dt for d, p in zip(delta, prev, strict=True)]

@@ -48,9 +48,12 @@ class FaultRuntime:
 
     def on_command(self, command_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Apply actuator dynamics and faults over the step; return (deflection, truth) rows."""
-        check_step(COMMAND, command_row, self.k)
-        k, t = self.k, float(command_row[1])
-        self.bank.advance(k, t, command_row[2 : 2 + len(SURFACES)].tolist())
+        k = self.k
+        if command_row[0] != k:
+            check_step(COMMAND, command_row, k)
+        values = command_row.tolist()
+        t = float(values[1])
+        self.bank.advance(k, t, values[2 : 2 + len(SURFACES)])
         deflection, rate, truth = self.bank.last_step()
         self.k += 1
         return np.array([k, t, *deflection, *rate]), np.array([k, t, *truth])

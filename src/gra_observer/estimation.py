@@ -54,7 +54,6 @@ import numpy as np
 
 from gra_contract.config import setting, validate
 from gra_design.linear import DesignError
-from gra_design.scalar import clip, positive_part, sign
 
 
 class EstimationError(DesignError):
@@ -156,11 +155,15 @@ class FaultSplitter:
         for d, u, f, l_, (thr, dt_alpha, dt_beta) in zip(d_hat, u_healthy, self._f, self._l,
                                                         self._consts, strict=True):
             eps = d - ((l_ - 1.0) * u + f)
-            dz = sign(eps) * positive_part(abs(eps) - thr)
+            # sign(eps) * positive_part(|eps| - thr) and the clips of gra_design.scalar,
+            # written out (no calls): the same floats, signed zeros and NaN included.
+            a = abs(eps) - thr
+            a = a if (a > 0.0 or a != a) else 0.0
+            dz = a if eps > 0.0 else (-a if eps < 0.0 else (0.0 * a if eps == 0.0 else eps))
             f_new = f + dt_beta * (dz - s_f * f)
             grad_l = dz * u / (u_ref2 + u * u)
             l_new = l_ + dt_alpha * (grad_l - s_l * (l_ - 1.0))
             eps_all.append(eps)
-            f_all.append(clip(f_new, -f_max, f_max))
-            l_all.append(clip(l_new, 0.0, 1.0))
+            f_all.append(-f_max if f_new < -f_max else (f_max if f_new > f_max else f_new))
+            l_all.append(0.0 if l_new < 0.0 else (1.0 if l_new > 1.0 else l_new))
         self._eps, self._f, self._l = eps_all, f_all, l_all

@@ -49,29 +49,32 @@ class ObserverRuntime:
     def on_inputs(self, sensors_row: np.ndarray, command_prev: np.ndarray | None,
                   reference_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """State-estimate and fault-estimate rows for the current step."""
-        check_step(SENSORS, sensors_row, self.k)
-        if self.k == 0:
+        k = self.k
+        if sensors_row[0] != k:
+            check_step(SENSORS, sensors_row, k)
+        if k == 0:
             u_prev, x_c = None, self._x_c0
         else:
-            check_step(COMMAND, command_prev, self.k - 1)
-            check_step(REFERENCE, reference_prev, self.k - 1)
+            if command_prev[0] != k - 1 or reference_prev[0] != k - 1:
+                check_step(COMMAND, command_prev, k - 1)
+                check_step(REFERENCE, reference_prev, k - 1)
             u_prev = command_prev[2 : 2 + len(SURFACES)]
             x_c = reference_prev[_XC_SLICE]
         core = self.core
-        t_prev = float(sensors_row[1]) - self.scenario.dt
-        known = core.known_d = self.diagnoser.predicted(t_prev) if self.k > 0 else None
-        core.advance(sensors_row[2:], x_c, u_prev)
+        t = float(sensors_row[1])
+        t_prev = t - self.scenario.dt
+        known = core.known_d = self.diagnoser.predicted(t_prev) if k > 0 else None
+        # x_hat goes straight into its row.
+        state = np.empty(2 + core.x_hat.size)
+        state[0], state[1] = k, t
+        core.advance(sensors_row[2:], x_c, u_prev, out=state[2:])
         l_hat, fa_hat = core.estimates()
         self._last_l, self._last_fa = l_hat, fa_hat
-        k, t = self.k, float(sensors_row[1])
         if k > 0:
             self.diagnoser.step(t_prev, core._d_hat, core._u_h, known)
         diag = self.diag_row
         diag[0], diag[1] = k, t
         diag[2:] = self.diagnoser.row()
-        state = np.empty(2 + core.x_hat.size)
-        state[0], state[1] = k, t
-        state[2:] = core.x_hat
         self.k += 1
         return state, np.array([k, t, *l_hat, *fa_hat])
 

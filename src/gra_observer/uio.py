@@ -50,13 +50,11 @@ from gra_design.cache import cached_design
 from gra_design.design_model import DesignModel, SampledDesign, checked_design_args
 from gra_design.linear import (
     DesignError,
-    all_finite,
     continuous_equivalent,
     decay_margin,
     dlyap,
     spectral_radius,
 )
-from gra_design.scalar import clip
 from gra_observer.estimation import FaultEstimatorParams, FaultSplitter
 
 #: Relative tolerance of the matching-condition checks (Eqs. 8-10).
@@ -442,15 +440,13 @@ class AdaptiveUIO:
         """Back to the trim: zero state estimate, healthy fault estimates, servo at rest."""
         d = self.designed
         n_p, n_y, n_a, n_u, _, n_c, n_e = self._sizes
-        n_o = n_y + n_a + n_c
-        # [x_o; u_h + d_hat; y_o of the last step]: the vector Eq. 7 multiplies.
-        self._v = np.zeros(n_p + n_u + n_o)
-        self._v_x, self._v_ud = self._v[:n_p], self._v[n_p : n_p + n_u]
-        self._v_y = self._v[n_p + n_u :]
-        self._x_new = np.empty(n_p)
+        # [x_o; u_h + d_hat; y_o] of the last step (Eq. 7 multiplies it) and of this one (it
+        # gets x_o and y_o): no copies.  Each as (whole, x_o, u_h + d_hat, y_o, y_s).
+        self._bufs = [(v, v[:n_p], v[n_p : n_p + n_u], v[n_p + n_u :],
+                       v[n_p + n_u : n_p + n_u + n_y])
+                      for v in (np.zeros(n_p + n_u + n_y + n_a + n_c) for _ in range(2))]
         self.x_hat = np.zeros(n_p)
         self._tmp_p = np.empty(n_p)
-        self._y_o = np.zeros(n_o)  # y_o = [y_s; u_h; x_c] of this step
         self._have_prev = False
         self._u_h = [0.0] * n_u
         self._d_hat = [0.0] * n_u
@@ -470,7 +466,7 @@ class AdaptiveUIO:
         """Design diagnostics (a shallow copy)."""
         return dict(self.designed.report)
 
-    x_o = property(lambda self: self._v_x.copy(), doc="The observer state of Eq. 7 (a copy).")
+    x_o = property(lambda self: self._bufs[0][1].copy(), doc="``x_o`` of Eq. 7 (a copy).")
     u_h = property(lambda self: np.array(self._u_h), doc="The replicated healthy servo output.")
     d_hat = property(lambda self: np.array(self._d_hat), doc="``d_hat`` of Eq. 21 (rad).")
     l_hat = property(lambda self: self.splitter.l_hat, doc="Effectiveness estimates (Eq. 20).")
@@ -527,71 +523,74 @@ class AdaptiveUIO:
             On wrong shapes or non-finite inputs.
         """
         y, x_c, u = self._checked_inputs(y_meas, x_c, u_prev)
-        self._y_o[: y.size] = y
-        self._update(x_c.tolist(), None if u is None else u.tolist())
+        self._bufs[1][4][:] = y
+        self._update(x_c.tolist(), None if u is None else u.tolist(), np.empty(self._sizes[0]))
         return self.x_hat.copy(), self.l_hat, self.fa_hat
 
-    def advance(self, y_meas: np.ndarray, x_c: np.ndarray, u_prev: np.ndarray | None) -> None:
-        """:meth:`step` for float vectors of the right sizes (the runtime's rows), with the
-        results left in :attr:`x_hat` and :meth:`estimates`.
+    def advance(self, y_meas: np.ndarray, x_c: np.ndarray, u_prev: np.ndarray | None,
+                out: np.ndarray | None = None) -> None:
+        """:meth:`step` for float vectors of the right sizes (the runtime's rows), the results
+        left in :attr:`x_hat` (``out`` when given: a view of a row, no copy) and :meth:`estimates`.
 
-        The per-step checks cost more than the arithmetic they guard, so they are reduced to a
-        size test and one sum per vector: any NaN or inf makes it non-finite, and the inputs
-        are then sent through :meth:`step`, which names the bad value.
+        The checks are reduced to size tests and one sum over the three vectors (a NaN or inf
+        makes it non-finite); inputs that fail go through :meth:`step`, which names the bad one.
 
         Raises
         ------
         ObserverError
             As :meth:`step`.
         """
-        _, n_y, _, n_u, _, n_c, _ = self._sizes
+        _, _, _, n_u, _, n_c, _ = self._sizes
         if (y_meas.shape != (len(SENSOR_FIELDS),) or x_c.shape != (n_c,)
-                or not all_finite(y_meas) or not all_finite(x_c)
                 or (u_prev is None) != (self.k == 0)
-                or (u_prev is not None and (u_prev.shape != (n_u,) or not all_finite(u_prev)))):
+                or (u_prev is not None and u_prev.shape != (n_u,))
+                or not math.isfinite(y_meas.dot(y_meas) + x_c.dot(x_c)
+                                     + (0.0 if u_prev is None else u_prev.dot(u_prev)))):
             self.step(y_meas, x_c, u_prev)
+            if out is not None:
+                out[:] = self.x_hat
             return
-        np.matmul(self.designed.dm.S_meas, y_meas, out=self._y_o[:n_y])
-        self._update(x_c.tolist(), None if u_prev is None else u_prev.tolist())
+        np.dot(self.designed.dm.S_meas, y_meas, out=self._bufs[1][4])
+        self._update(x_c.tolist(), None if u_prev is None else u_prev.tolist(),
+                     np.empty(self._sizes[0]) if out is None else out)
 
-    def _update(self, x_c: list[float], u: list[float] | None) -> None:
-        """Eq. 7 and the estimators of one step; ``y_s`` is already in ``_y_o[:n_y]``.
-
-        Each product goes into a preallocated buffer (the stacked matrices of :meth:`_stack`),
-        so the numbers do not depend on which entry point was used.
+    def _update(self, x_c: list[float], u: list[float] | None, x_hat: np.ndarray) -> None:
+        """Eq. 7 and the estimators of one step into ``x_hat``; ``y_s`` is already in this
+        step's vector (``_bufs[1]``).  Each product goes into a preallocated buffer (the
+        stacked matrices of :meth:`_stack`), so the numbers do not depend on the entry point.
         """
         d = self.designed
         n_p, n_y, n_a, _, n_x, _, n_e = self._sizes
+        last, this = self._bufs
         if self._have_prev:
             servo = self._servo
             self._u_h = u_h = list(u) if servo is None else servo(self._u_h, u)
             known = self.known_d
             if known is None:
-                self._v_ud[:] = [a + b for a, b in zip(u_h, self._d_hat, strict=True)]
+                last[2][:] = [a + b for a, b in zip(u_h, self._d_hat, strict=True)]
             else:
-                self._v_ud[:] = [a + b + c for a, b, c in zip(u_h, self._d_hat, known,
-                                                              strict=True)]
-            np.matmul(self._FJK, self._v, out=self._x_new)
-            self._v_x[:] = self._x_new
-        y_o = self._y_o
+                last[2][:] = [a + b + c for a, b, c in zip(u_h, self._d_hat, known, strict=True)]
+            np.dot(self._FJK, last[0], out=this[1])
+        y_o = this[3]
         if n_a:
             y_o[n_y : n_y + n_a] = self._u_h
         y_o[n_y + n_a :] = x_c
-        np.matmul(d.matrices.H, y_o, out=self._tmp_p)
-        np.add(self._v_x, self._tmp_p, out=self.x_hat)
+        np.dot(d.matrices.H, y_o, out=self._tmp_p)
+        np.add(this[1], self._tmp_p, out=x_hat)
+        self.x_hat = x_hat
         resid = self._resid
-        np.matmul(d.dm.C_s, self.x_hat[:n_x], out=resid)
-        np.subtract(y_o[:n_y], resid, out=resid)
+        np.dot(d.dm.C_s, x_hat[:n_x], out=resid)
+        np.subtract(this[4], resid, out=resid)
         q = self._q
-        np.matmul(self._Q, resid, out=q)
+        np.dot(self._Q, resid, out=q)
         self.w_hat = float(q[0])
         if d.params.adapt and self.k > 0:
-            lim = self._lim
-            self._d_hat = [clip(a + b, -lim, lim)
-                           for a, b in zip(self._d_hat, q[1 + n_e :].tolist(), strict=True)]
+            lim = self._lim  # clip(a + b, -lim, lim) of gra_design.scalar, written out
+            self._d_hat = [-lim if v < -lim else (lim if v > lim else v) for v in
+                           map(float.__add__, self._d_hat, q[1 + n_e :].tolist())]
             self.splitter.update_floats(self._d_hat, self._u_h)
         self._have_prev = True
-        self._v_y[:] = y_o
+        self._bufs = [this, last]
         self.k += 1
 
 

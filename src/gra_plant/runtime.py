@@ -23,6 +23,8 @@ from gra_contract.topics import (
 )
 from gra_design.statespace import StateSpaceModel
 
+_F64 = np.dtype(np.float64)
+
 #: The plant's output topics, in the order of :meth:`PlantRuntime.output_rows`.
 OUTPUT_TOPICS: tuple[Topic, ...] = (SENSORS, LOADS, STATE, GUST)
 
@@ -97,6 +99,7 @@ class PlantRuntime:
         self.k = 0
         self._wg = 0.0
         self._dt = scenario.dt
+        self._Ad, self._Bd, self._C = self.disc.Ad, self.disc.Bd, self.disc.C
         self._bgd = self.disc.Bgd[:, 0]
         self._dg = self.disc.Dg[:, 0]
         self._x_next = np.empty(n)
@@ -120,7 +123,7 @@ class PlantRuntime:
         wg, wg_dot = self.gust.at(k, t)
         self._wg = wg = float(wg)
         y = self._y
-        np.dot(self.disc.C, self.x, out=y)
+        np.dot(self._C, self.x, out=y)
         np.multiply(self._dg, wg, out=self._tmp_y)
         y += self._tmp_y
         sens_rows = y[self._sensor_rows]
@@ -138,18 +141,24 @@ class PlantRuntime:
 
     def advance(self, deflection_row: np.ndarray) -> None:
         """Hold the applied deflections over [t_k, t_k + dt] and step to k + 1 (Eq. 1, ZOH)."""
-        check_step(DEFLECTION, deflection_row, self.k)
-        self._u[:] = deflection_row[2 : 2 + self._u.size]
-        self.advance_held(self._u)
+        if deflection_row[0] != self.k:
+            check_step(DEFLECTION, deflection_row, self.k)
+        u = deflection_row[2 : 2 + self._u.size]
+        if u.dtype is not _F64 or u.shape != self._u.shape or u.strides != self._u.strides:
+            self._u[:] = u  # converted (or refused) by the copy: the product sees the same
+            u = self._u
+        self._step(u)
 
     def advance_held(self, u: np.ndarray) -> None:
-        """Step to k + 1 with deflections ``u`` (realtime mode holds the last ones when late).
+        """Step to k + 1 with deflections ``u`` (realtime mode holds the last ones when late)."""
+        self._step(np.asarray(u, dtype=float))
 
-        ``x[k+1] = Ad x + Bd u + Bgd w_g`` summed in that order (:meth:`DiscreteModel.step`).
-        """
+    def _step(self, u: np.ndarray) -> None:
+        """``x[k+1] = Ad x + Bd u + Bgd w_g`` summed in that order (:meth:`DiscreteModel.step`),
+        ``u`` a float vector."""
         x_new, tmp = self._x_next, self._tmp_x
-        np.dot(self.disc.Ad, self.x, out=x_new)
-        np.dot(self.disc.Bd, np.asarray(u, dtype=float), out=tmp)
+        np.dot(self._Ad, self.x, out=x_new)
+        np.dot(self._Bd, u, out=tmp)
         x_new += tmp
         np.multiply(self._bgd, self._wg, out=tmp)
         x_new += tmp
