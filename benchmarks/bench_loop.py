@@ -3,7 +3,8 @@
 What is measured (LIP case, 200 Hz, ``--duration`` simulated seconds, best of ``--repeat``):
 
 * steps/s of ``gra_sil.loop.run`` (the four runtimes of the graph, the contract rows, every
-  topic recorded) for FTC, SOF and OL;
+  topic recorded) for FTC, SOF and OL, and FTC once more with the fault diagnosis switched off
+  (``observer.diagnosis.enabled: false``): the diagnosis's share of a step;
 * the p50 time of one step of the four runtimes together (FTC), stepped as ``run`` steps them;
 * the set-up time of ``build_runtimes`` in a fresh interpreter, with an empty design cache
   (every design computed) and again with the cache that run filled.
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -51,6 +53,13 @@ def _scenario(duration: float):
     return load_scenario(CASE).with_overrides(duration=duration)
 
 
+def without_diagnosis(sc):
+    """The scenario with the observer's fault diagnosis switched off."""
+    observer = dict(sc.observer)
+    return sc.with_overrides(observer={**observer, "diagnosis": {
+        **dict(observer.get("diagnosis") or {}), "enabled": False}})
+
+
 def loop_speed(sc, models, controller: str, repeat: int) -> float:
     """Best steps/s of ``gra_sil.loop.run`` (its stepping time, designs excluded)."""
     from gra_sil.loop import run
@@ -58,24 +67,28 @@ def loop_speed(sc, models, controller: str, repeat: int) -> float:
     return max(sc.n_steps / run(sc, controller, models).wall_time for _ in range(repeat))
 
 
-def runtimes_p50(sc, models) -> float:
-    """p50 (s) of one FTC step of the four runtimes together, stepped as ``run`` does."""
+def runtimes_p50(sc, models, repeat: int = 1) -> float:
+    """p50 (s) of one FTC step of the four runtimes together, stepped as ``run`` does (the
+    observer's diagnosis row to the controller), the best of ``repeat`` runs."""
     from gra_sil.loop import build_runtimes, schedule_faults
 
-    plant, faults, observer, ctrl = build_runtimes(sc, "ftc", models)
-    schedule_faults(faults, sc)
-    times = np.empty(sc.n_steps)
-    command = reference = None
-    clock = time.perf_counter
-    for k in range(sc.n_steps):
-        start = clock()
-        sensors = plant.output_rows()[0]
-        state, estimates = observer.on_inputs(sensors, command, reference)
-        command, reference = ctrl.on_estimates(sensors, state, estimates)
-        deflection, _ = faults.on_command(command)
-        plant.advance(deflection)
-        times[k] = clock() - start
-    return float(np.median(times))
+    best = math.inf
+    for _ in range(repeat):
+        plant, faults, observer, ctrl = build_runtimes(sc, "ftc", models)
+        schedule_faults(faults, sc)
+        times = np.empty(sc.n_steps)
+        command = reference = None
+        clock = time.perf_counter
+        for k in range(sc.n_steps):
+            start = clock()
+            sensors = plant.output_rows()[0]
+            state, estimates = observer.on_inputs(sensors, command, reference)
+            command, reference = ctrl.on_estimates(sensors, state, estimates, observer.diag_row)
+            deflection, _ = faults.on_command(command)
+            plant.advance(deflection)
+            times[k] = clock() - start
+        best = min(best, float(np.median(times)))
+    return best
 
 
 def bare_closed_loop(sc, models, repeat: int) -> float:
@@ -168,13 +181,20 @@ def main() -> int:
     print(f"{CASE}, {sc.rate:g} Hz, {sc.n_steps} steps, best of {args.repeat}")
     print(f"bare numpy closed loop (SOF gain)  : {bare:8.0f} steps/s")
     print(f"scipy.signal.dlsim, open loop      : {open_loop:8.0f} steps/s")
+    ftc = 0.0
     for controller in ("ftc", "sof", "ol"):
         speed = loop_speed(sc, models, controller, args.repeat)
         base, name = (open_loop, "scipy.signal.dlsim, open loop") if controller == "ol" else (
             bare, "bare numpy closed loop (SOF gain)")
         print(f"monolithic loop, {controller.upper():3s}               : {speed:8.0f} steps/s")
         emit("monolithic loop", f"{controller.upper()} steps/s", speed, "steps/s", name, base)
-    p50 = runtimes_p50(sc, models)
+        if controller == "ftc":
+            ftc = speed
+    off = loop_speed(without_diagnosis(sc), models, "ftc", args.repeat)
+    print(f"monolithic loop, FTC, no diagnosis : {off:8.0f} steps/s")
+    emit("monolithic loop", "FTC steps/s, fault diagnosis off", off, "steps/s",
+         "FTC with the diagnosis (the default), same run", ftc)
+    p50 = runtimes_p50(sc, models, args.repeat)
     print(f"four runtimes, FTC, p50 per step   : {p50 * 1e6:8.1f} us")
     emit("monolithic loop", "four runtimes, FTC, p50 per step", p50 * 1e6, "us",
          "bare numpy closed loop, per step", 1e6 / bare, higher_is_better=False)
