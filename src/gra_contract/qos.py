@@ -17,7 +17,9 @@ names of rclpy's policy enums, which are also the words rosbag2 writes in its YA
 * :data:`EVENTS` for ``/gra/faults/events``: reliable, keep-last 1000, transient-local, so a
   recorder that joins late still receives every earlier fault request.
 * :data:`LATCHED` for static information published once (``/gra/ready``): reliable, keep-last 1,
-  transient-local.
+  transient-local.  Its readers take :data:`LATCHED_READER`, keep-last 16: a reader's history is
+  shared by all its writers, and with depth 1 the announcements of nodes that share a process
+  (``--compose``), sent one after the other, left only the last one to be taken.
 """
 
 from __future__ import annotations
@@ -94,6 +96,7 @@ DATA = QosSpec(history="keep_all", depth=1000)
 DIAGNOSTICS = QosSpec(history="keep_last", depth=100)
 EVENTS = QosSpec(history="keep_last", depth=1000, durability="transient_local")
 LATCHED = QosSpec(history="keep_last", depth=1, durability="transient_local")
+LATCHED_READER = QosSpec(history="keep_last", depth=16, durability="transient_local")
 
 #: The profile publishers and the recorder use on each topic of the run.  Other
 #: static-information topics take :data:`LATCHED` explicitly.

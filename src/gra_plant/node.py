@@ -25,7 +25,7 @@ from gra_contract.cdr import encode_clock
 from gra_contract.timing import TimeHistogram
 from gra_contract.topics import DEFLECTION, GUST, LOADS, NODES, READY_TOPIC, SENSORS, STATE
 from gra_plant.runtime import PlantRuntime
-from gra_ros.messages import DATA_QOS, LATCHED_QOS
+from gra_ros.messages import DATA_QOS, LATCHED_READER_QOS
 from gra_ros.node import GraNode, exit_now, run_node
 
 
@@ -43,7 +43,7 @@ class PlantNode(GraNode):
         if self.get_parameter("wait_for_bringup").value:
             self.required.add("bringup")
         self.ready: set[str] = set()
-        self.create_subscription(String, READY_TOPIC, self._on_ready, LATCHED_QOS)
+        self.create_subscription(String, READY_TOPIC, self._on_ready, LATCHED_READER_QOS)
         self.started = False
         self._wall0 = 0.0
         self._held = np.zeros(3)

@@ -76,6 +76,7 @@ DATA_QOS = qos_profile(contract_qos.DATA)
 DIAGNOSTICS_QOS = qos_profile(contract_qos.DIAGNOSTICS)
 EVENTS_QOS = qos_profile(contract_qos.EVENTS)
 LATCHED_QOS = qos_profile(contract_qos.LATCHED)
+LATCHED_READER_QOS = qos_profile(contract_qos.LATCHED_READER)
 
 _TOPIC_QOS: dict[str, QoSProfile] = {
     topic: qos_profile(spec) for topic, spec in contract_qos.TOPIC_QOS.items()

@@ -74,10 +74,10 @@ class ExternalNodes:
             return
         from std_msgs.msg import String
 
-        from gra_ros.messages import LATCHED_QOS
+        from gra_ros.messages import LATCHED_READER_QOS
 
         node.create_subscription(String, READY_TOPIC, lambda msg: self.ready.add(msg.data),
-                                 LATCHED_QOS)
+                                 LATCHED_READER_QOS)
 
     def note(self, graph: Iterable[str]) -> str:
         """For a start that timed out: ``''`` without external nodes, else which of them never
