@@ -200,7 +200,7 @@ def find_hang(hang: HangWatchdog, stall: StallWatchdog, watched: Sequence[str], 
 
 
 def exit_end(name: str, code: int | None, proc: Any, where: str) -> RunEnd:
-    """The end of a run whose process ``name`` (a :class:`~gra_sil.supervisor.NodeProcess`)
+    """The end of a run whose process ``name`` (a :class:`~gra_sil.processes.NodeProcess`)
     exited with ``code``; ``where`` says when (``after t = 1 s (step 200 of 2000)``)."""
     if name == RECORDER and code == EXIT_DISK_FULL:
         cause = proc.error_line().removeprefix("error: ") or "its file system is full"

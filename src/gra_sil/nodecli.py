@@ -178,7 +178,7 @@ def run_foreground(name: str, cmd: list[str], env: dict[str, str]) -> int:
     process dies.
     """
     from gra_sil.endings import describe_exit
-    from gra_sil.supervisor import child_setup
+    from gra_sil.processes import child_setup
 
     received: list[int] = []
     proc: subprocess.Popen[bytes] | None = None

@@ -37,16 +37,12 @@ bringup's own participant is (its context's shutdown).
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
-import re
 import signal
-import subprocess
 import sys
 import time
-from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,7 +55,6 @@ from gra_contract.topics import DIAGNOSTICS_TOPIC, END_TOPIC, INJECT_SERVICE, NO
 from gra_ros.client import RosClient
 from gra_ros.messages import DIAGNOSTICS_QOS, LATCHED_QOS
 from gra_ros.node import EXIT_DISK_FULL, ReadyAnnouncer, end_notice
-from gra_ros.realtime import normal_scheduling
 from gra_ros.shm import clean_stale_shm, process_start_time
 from gra_sil.endings import (
     EXIT_GRACE_S,
@@ -82,13 +77,16 @@ from gra_sil.endings import (
     stop_processes,
 )
 from gra_sil.external import ExternalNodes
+from gra_sil.processes import NodeProcess, child_setup
 
 __all__ = [
-    "EXIT_GRACE_S", "HANG_S", "RECORDER", "ExitWatchdog", "GraphError", "GraphPlan",
+    "CONTAINER", "EXIT_GRACE_S", "HANG_S", "RECORDER", "ExitWatchdog", "GraphError", "GraphPlan",
     "HangWatchdog", "NodeProcess", "RunEnd", "RunReport", "StopSignals", "Supervisor",
     "child_setup", "describe_exit", "stop_processes",
 ]
 
+#: The process that holds all four nodes with ``--compose`` (``GraphPlan.composed``).
+CONTAINER = "container"
 #: Nodes still running this long after SIGTERM get SIGKILL.
 NODE_STOP_S = 1.0
 #: The recorder has this long to drain and close the bag after the end notice (it takes a
@@ -98,8 +96,6 @@ RECORDER_CLOSE_S = 10.0
 NOTICE_MATCH_S = 0.5
 #: When a signal came after every node had finished.
 _DRAIN = "during the final drain, after every node had finished"
-#: The last line of a Python traceback: ``RuntimeError: ...``.
-_EXCEPTION_LINE = re.compile(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt|Exit)\b")
 
 
 @dataclass
@@ -143,89 +139,18 @@ class GraphPlan:
     external: tuple[str, ...] = ()
     inject_service: bool = True
     stall_s: float = math.inf
+    #: The nodes that the :data:`CONTAINER` process holds (``--compose``); none by default.
+    composed: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         missing = [n for n in (RECORDER, *NODES) if n not in self.commands
-                   and n not in self.external]
+                   and n not in self.external and n not in self.composed]
         if missing:
             raise ValueError(f"commands: no command line for {missing}")
         if self.faults and not self.inject_service:
             raise ValueError("faults: injected through the service, but the run has none")
         if not self.timeout > 0:
             raise ValueError(f"timeout: must be > 0 s, got {self.timeout!r}")
-
-
-class NodeProcess:
-    """One node's process, its output going to ``log_path``; it dies with the bringup."""
-
-    def __init__(self, name: str, cmd: list[str], env: Mapping[str, str],
-                 log_path: Path) -> None:
-        self.name = name
-        self.log_path = log_path
-        self._log = log_path.open("wb")
-        self.popen = subprocess.Popen(
-            cmd, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, start_new_session=True,
-            preexec_fn=functools.partial(child_setup, os.getpid()),
-        )
-
-    def poll(self) -> int | None:
-        return self.popen.poll()
-
-    def tail(self, lines: int = 15) -> str:
-        """The last ``lines`` lines of the log."""
-        self._log.flush()
-        try:
-            text = self.log_path.read_text(errors="replace").splitlines()
-        except OSError:
-            return ""
-        return "\n".join(deque(text, maxlen=lines))
-
-    def error_line(self) -> str:
-        """The log's last error line: ``error: ...`` or a traceback's ``SomeError: ...``."""
-        for line in reversed(self.tail(60).splitlines()):
-            line = line.strip()
-            if line.startswith("error:") or _EXCEPTION_LINE.match(line):
-                return line[:300]
-        return ""
-
-    def send(self, sig: int) -> None:
-        """Send ``sig`` unless the process has exited."""
-        if self.popen.poll() is None:
-            try:
-                self.popen.send_signal(sig)
-            except OSError:  # exited meanwhile
-                pass
-
-    def stop(self, sig: int = signal.SIGTERM, wait: float = 5.0) -> int | None:
-        """Send ``sig`` unless it has exited, SIGKILL it after ``wait`` s; its exit status."""
-        if self.popen.poll() is None:
-            try:
-                self.popen.send_signal(sig)
-                self.popen.wait(timeout=wait)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(timeout=KILL_WAIT_S)
-        self._log.close()
-        return self.popen.returncode
-
-
-def child_setup(parent: int) -> None:
-    """In the child, before ``exec``: normal scheduling whatever the bringup runs at (a node
-    takes its own real-time settings once built), and SIGTERM when the bringup dies, so no
-    node outlives its run (Linux).
-
-    If the bringup died before this ran (the signal would never come), stop at once.
-    """
-    normal_scheduling()
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-    if os.getppid() != parent:
-        os.kill(os.getpid(), signal.SIGTERM)
 
 
 class Supervisor:
@@ -336,6 +261,8 @@ class Supervisor:
             for name, cmd in plan.commands.items():
                 self.procs[name] = NodeProcess(name, cmd, plan.env,
                                                plan.log_dir / f"{name}.log")
+            for name in plan.composed:  # watched, signalled and stopped as that one process
+                self.procs[name] = self.procs[CONTAINER]
         # Where to find this run's processes (e.g. to inject faults or stop one by hand).
         (plan.log_dir / "run.json").write_text(json.dumps({
             "domain_id": self.ros.domain_id, "bag": str(plan.bag),

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from gra_analysis.progress import Progress
 from gra_foxglove.server import ReferenceLoads, ViewerError, check_listen, parse_address
-from gra_sil.supervisor import child_setup
+from gra_sil.processes import child_setup
 
 #: Seconds the bridge has to stop on SIGTERM before SIGKILL.
 STOP_S = 2.0
