@@ -137,8 +137,8 @@ def ros_client(domain_id: int | None, name: str, *, events: bool = False
 
 def release(node: Any, executor: Any, context: Any = None, *,
             timeout_s: float | None = None) -> None:
-    """Destroy ``node`` and shut its rclpy ``context`` (default: the global one) down, so the
-    DDS participant is gone on return.
+    """Destroy ``node`` (one node, or a list of the nodes of a container) and shut its rclpy
+    ``context`` (default: the global one) down, so the DDS participant is gone on return.
 
     The events executor keeps the participant alive (its files in ``/dev/shm`` locked) until it
     is shut down itself, so it goes first.
@@ -147,6 +147,7 @@ def release(node: Any, executor: Any, context: Any = None, *,
 
     if executor is not None:
         executor.shutdown(timeout_sec=timeout_s)
-    if node is not None:
-        node.destroy_node()
+    for each in node if isinstance(node, list) else [node]:
+        if each is not None:
+            each.destroy_node()
     rclpy.try_shutdown(context=context)

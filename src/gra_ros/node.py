@@ -35,7 +35,7 @@ import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import NoReturn
 
 import numpy as np
@@ -207,6 +207,10 @@ class GraNode(Node):
         self.stats = ComputeStats()
         self.sync = StepSync(dict(offsets))
         self.finished = False
+        #: The last step is done and :meth:`finish` has begun (``finished`` once it is over).
+        self.finishing = False
+        #: Whether :meth:`finish` leaves its waits to a container (:func:`run_nodes`).
+        self.defer_finish = False
         self.steps_done = 0
         #: Simulated time of the latest step computed (stamps diagnostics and events).
         self.sim_time = 0.0
@@ -416,18 +420,30 @@ class GraNode(Node):
         A final report therefore means this node's data are with the recorder: the bringup relies
         on that when a node is slow to exit after it.  Before the wait, a report saying
         ``finishing``: the bringup's hang watchdog leaves the node alone while it waits (it
-        reports nothing then, and the waits have their own limits).
+        reports nothing then, and the waits have their own limits).  In a container
+        (:attr:`defer_finish`, :func:`run_nodes`) the waits are left to the container, which
+        waits for all its nodes at once: one node waiting here would stop the others' steps.
         """
-        if self.finished:
+        if self.finishing:
             return
+        self.finishing = True
         self.get_logger().info(f"last step done ({self.steps_done} steps): finishing")
         self.extra_status["finishing"] = "true"
         self.publish_diagnostics()
-        acked = wait_all_acked(self.pubs.values(), FINISH_WAIT_S)
-        self.extra_status["data_acked"] = str(acked).lower()
-        self.publish_diagnostics(final=True)
-        wait_all_acked([self.diag_pub], FINISH_WAIT_S)
-        self.finished = True
+        if not self.defer_finish:
+            finish_together([self])
+
+
+def finish_together(nodes: Sequence[GraNode]) -> None:
+    """The waits of :meth:`GraNode.finish` for ``nodes`` together: their data acknowledged by
+    every subscriber, their final reports sent and acknowledged; each node ``finished``."""
+    acked = wait_all_acked([pub for node in nodes for pub in node.pubs.values()], FINISH_WAIT_S)
+    for node in nodes:
+        node.extra_status["data_acked"] = str(acked).lower()
+        node.publish_diagnostics(final=True)
+    wait_all_acked([node.diag_pub for node in nodes], FINISH_WAIT_S)
+    for node in nodes:
+        node.finished = True
 
 
 def wait_all_acked(pubs: Iterable[rclpy.publisher.Publisher], timeout_s: float) -> bool:
@@ -457,7 +473,18 @@ def sim_stamp(t: float) -> Time:
 
 
 def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> int:
-    """The ``main()`` of every node: init, spin until finished or signalled, shut down.
+    """The ``main()`` of every node: :func:`run_nodes` with one node."""
+    return run_nodes([factory], argv)
+
+
+def run_nodes(factories: Sequence[Callable[[], GraNode]], argv: list[str] | None = None) -> int:
+    """Init, build the nodes, spin them in one executor until all finished or signalled, shut
+    down.
+
+    With several factories the process is a container: the nodes are still separate rclpy nodes
+    exchanging their topics over DDS (Fast DDS delivers between participants of one process
+    without a transport), on one events executor.  Their last waits are taken together
+    (:func:`finish_together`).
 
     Returns the process exit status: 0 when finished or stopped by SIGINT/SIGTERM,
     :data:`EXIT_SETUP` for a setup error (bad parameter or scenario, printed as one line),
@@ -470,26 +497,22 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     orphan = OrphanCleanup()
     rclpy.init(args=argv if argv is not None else sys.argv)
-    node: GraNode | None = None
+    nodes: list[GraNode] = []
     executor: EventsExecutor | None = None
     try:
         try:
-            node = factory()
+            for factory in factories:
+                nodes.append(factory())
         except (NodeSetupError, ValueError, rclpy.exceptions.ParameterException) as exc:
             print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             return EXIT_SETUP
-        node.lock_parameters()
         executor = EventsExecutor()
-        executor.add_node(node)
-        go_realtime(node, node.realtime)  # after the executor: its threads are set too
-        housekeeping = Housekeeping()
-        while not node.finished:
-            executor.spin_once(timeout_sec=0.05)
-            if housekeeping.due():
-                if not rclpy.ok():
-                    break
-                node.tick()
-                node.keep_alive()
+        for node in nodes:
+            node.lock_parameters()
+            node.defer_finish = len(nodes) > 1
+            executor.add_node(node)
+        go_realtime(nodes[0], nodes[0].realtime)  # after the executor: its threads are set too
+        _spin(nodes, executor)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
@@ -499,8 +522,23 @@ def run_node(factory: Callable[[], GraNode], argv: list[str] | None = None) -> i
         traceback.print_exc()
         return EXIT_FAILED
     finally:
-        release(node, executor)
+        release(nodes, executor)
         orphan.clean()
+
+
+def _spin(nodes: Sequence[GraNode], executor: EventsExecutor) -> None:
+    """Spin until every node has finished, with the housekeeping between spins."""
+    housekeeping = Housekeeping()
+    while not all(node.finished for node in nodes):
+        executor.spin_once(timeout_sec=0.05)
+        if len(nodes) > 1 and all(node.finishing for node in nodes):
+            finish_together(nodes)
+        if housekeeping.due():
+            if not rclpy.ok():
+                return
+            for node in nodes:
+                node.tick()
+                node.keep_alive()
 
 
 def exit_now(status: int) -> NoReturn:
