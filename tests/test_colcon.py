@@ -31,7 +31,7 @@ SRC = ROOT / "src"
 PACKAGES = sorted(p.name for p in SRC.iterdir() if (p / "__init__.py").is_file())
 NODES = {"gra_plant": "plant_node", "gra_faults": "faults_node", "gra_observer": "observer_node",
          "gra_controller": "controller_node", "gra_recorder": "recorder_node",
-         "gra_foxglove": "foxglove_bridge"}
+         "gra_foxglove": "foxglove_bridge", "gra_container": "container_node"}
 VENV = Path(sys.executable).parent.parent
 
 

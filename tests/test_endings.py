@@ -103,9 +103,11 @@ class Run:
     def under_way(self, timeout: float = 60.0) -> None:
         """Wait until the plant has started stepping, and a little more."""
         self.pids(timeout)
-        log = self.logs / "plant.log"
+        # The plant's log: its own, or the container's with --compose.
+        logs = (self.logs / "plant.log", self.logs / "container.log")
         end = time.monotonic() + timeout
-        while "all nodes ready" not in (log.read_text() if log.exists() else ""):
+        while not any("all nodes ready" in (log.read_text() if log.exists() else "")
+                      for log in logs):
             assert self.proc.poll() is None, self.proc.communicate()[1][-2000:]
             assert time.monotonic() < end, "the run did not start"
             time.sleep(0.05)

@@ -23,6 +23,8 @@ ALLOWED: dict[str, set[str]] = {
     "gra_bag": BASE,
     "node": BASE | {"gra_design", "gra_ros", "gra_bag", "gra_interfaces"},
     "gra_recorder": BASE | {"gra_design", "gra_ros", "gra_bag", "gra_interfaces"},
+    # The four nodes in one process (--compose): it holds the cores' node classes.
+    "gra_container": BASE | {"gra_design", "gra_ros", "gra_interfaces", *CORES},
     # The live view: its server module plain (contract, bag), its bridge a node.
     "gra_foxglove": BASE | {"gra_bag"},
     "gra_analysis": BASE | {"gra_design", "gra_bag", "gra_ros", "gra_interfaces", "gra_foxglove"},

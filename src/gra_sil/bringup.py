@@ -35,6 +35,7 @@ from gra_contract.scenario import (
     load_scenario,
     resolve_scenario_path,
 )
+from gra_contract.topics import NODES
 from gra_design.bundle import write_models
 from gra_faults.runtime import FaultRuntime
 from gra_ros.client import RosClient, ros_client
@@ -57,6 +58,7 @@ from gra_ros.realtime import (
 from gra_sil.external import check_external
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
 from gra_sil.supervisor import (
+    CONTAINER,
     EXIT_GRACE_S,
     HANG_S,
     GraphError,
@@ -74,10 +76,12 @@ __all__ = [
 
 #: Process start order: consumers first, the time master last.
 START_ORDER: tuple[str, ...] = ("recorder", "faults", "observer", "controller", "plant")
+#: With ``--compose``: the recorder, and one process holding the four nodes.
+COMPOSED_ORDER: tuple[str, ...] = ("recorder", CONTAINER)
 MODULES: dict[str, str] = {
     "recorder": "gra_recorder.node", "faults": "gra_faults.node",
     "observer": "gra_observer.node", "controller": "gra_controller.node",
-    "plant": "gra_plant.node",
+    "plant": "gra_plant.node", CONTAINER: "gra_container.node",
 }
 BAG_DIR = Path(__file__).resolve().parents[2] / "bags"
 
@@ -113,6 +117,9 @@ class RunOptions:
     foxglove: str | None = None
     #: A bag whose loads the live view serves beside the run's (``--foxglove-reference``).
     foxglove_reference: str | None = None
+    #: The four nodes in one process (``--compose``, :mod:`gra_container.node`), still separate
+    #: rclpy nodes over DDS; the recorder stays a process of its own.
+    compose: bool = False
 
 
 #: SCHED_FIFO priority of a run's processes by default, per clock mode: realtime runs, which
@@ -162,14 +169,16 @@ def run_graph(opts: RunOptions) -> RunReport:
     schedule_faults(FaultRuntime(scenario), scenario, (*scenario.faults, *opts.extra_faults))
     commands = {name: node_command(name, scenario_path, opts, scenario, bag, models_file,
                                     priority)
-                for name in START_ORDER if name not in opts.external}
+                for name in (COMPOSED_ORDER if opts.compose else START_ORDER)
+                if name not in opts.external}
     domain, lease = _choose_domain(opts.domain_id, f"gra-sil run {scenario.name}/"
                                                    f"{opts.controller}, bag {bag}")
     try:
         plan = GraphPlan(scenario, commands, child_env(domain), bag, log_dir,
                          faults=(*scenario.faults, *opts.extra_faults) if opts.inject_service
                          else (), timeout=opts.timeout, external=tuple(opts.external),
-                         inject_service=opts.inject_service, stall_s=_stall_limit(opts, scenario))
+                         inject_service=opts.inject_service, stall_s=_stall_limit(opts, scenario),
+                         composed=NODES if opts.compose else ())
         # A leased id had no bound port; on an explicit one, participants mean: listen.
         explicit = opts.domain_id is not None or _explicit_env_domain()
         probe = explicit and domain_has_participants(domain)
@@ -212,6 +221,9 @@ def check_options(opts: RunOptions) -> None:
         RealtimeSettings(priority=opts.rt_priority)
     RealtimeSettings(cpus=parse_cpus(opts.cpus))
     check_external(opts.external)
+    if opts.compose and opts.external:
+        raise ValueError("--compose holds all four nodes in one process; it cannot be combined "
+                         f"with --external {','.join(opts.external)}")
     if not opts.inject_service and opts.extra_faults:
         raise ValueError(f"--no-inject-service: the fault node then applies only the scenario's "
                          f"own faults; put the {len(opts.extra_faults)} extra fault(s) into the "
@@ -364,7 +376,7 @@ def node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Sce
     only to a thread of the same priority; one of lower priority holding the lock would never
     get it back.
     """
-    params = {
+    params: dict[str, object] = {
         "scenario": str(scenario_path), "rate": float(scenario.rate),
         "duration": float(scenario.duration), "clock": opts.clock, "speed": float(opts.speed),
         "models": str(models),
@@ -373,15 +385,17 @@ def node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Sce
     }
     if opts.cpus:  # an empty value does not parse as a ROS argument; the default is any CPU
         params["cpus"] = opts.cpus
-    if name == "controller":
-        params["mode"] = opts.controller
-    if name == "faults":
-        params["inject_service"] = opts.inject_service
-    if name == "plant":
-        params["wait_for_bringup"] = True
-    if name == "recorder":
-        params["bag"] = str(bag)
-        params["mode"] = opts.controller
+    own = {
+        "controller": {"mode": opts.controller},
+        "faults": {"inject_service": opts.inject_service},
+        "plant": {"wait_for_bringup": True},
+        "recorder": {"bag": str(bag), "mode": opts.controller},
+    }
+    if name == CONTAINER:  # each node's own parameters, addressed to it by its node name
+        params.update({f"gra_{node}:{key}": val for node in NODES
+                       for key, val in own.get(node, {}).items()})
+    else:
+        params.update(own.get(name, {}))
     args = [sys.executable, "-m", MODULES[name], "--ros-args"]
     for key, val in params.items():
         text = ("true" if val else "false") if isinstance(val, bool) else str(val)

@@ -120,6 +120,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         cpus=args.cpus, inject_service=not args.no_inject_service,
         external=tuple(args.external.split(",")) if args.external is not None else (),
         foxglove=args.foxglove, foxglove_reference=args.foxglove_reference,
+        compose=args.compose,
     )
     try:
         report = run_graph(opts)
@@ -329,6 +330,9 @@ def _add_run_parser(sub: Any) -> None:
     p.add_argument("--no-inject-service", action="store_true",
                    help="the fault node offers no /gra/faults/inject; it applies the "
                         "scenario's faults itself")
+    p.add_argument("--compose", action="store_true",
+                   help="run the plant, fault, observer and controller nodes in one process "
+                        "(still separate nodes over DDS; the recorder stays apart): faster")
     p.add_argument("--foxglove", metavar="[HOST:]PORT",
                    help="serve the run live to Foxglove/Lichtblick (WebSocket; a port alone "
                         "binds 127.0.0.1); default: no server")
