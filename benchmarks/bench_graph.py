@@ -19,7 +19,9 @@ Figures:
 * ``gra-sil run`` of the short run as a user starts it: the time from the command to step 0 plus
   from the last step to the command's exit (from the plant's log stamps), against the ring's
   own start and stop (its wall time minus its cycles at its rate); the wall time in all noted;
-* two long runs started together (as ``make run`` does): each one's steps/s against one alone.
+* two long runs started together (as ``make run`` does): each one's steps/s against one alone;
+* the same steady state and ``gra-sil run`` timeline with ``--compose`` (the four nodes in one
+  process), against the ring and against the default layout measured in the same run.
 
 Usage: ``python benchmarks/bench_graph.py [--short 10] [--long 40] [--cycles 20000]``
 """
@@ -84,12 +86,12 @@ def ring(cycles: int, priority: int, extras: list[int] | None = None) -> tuple[f
     return float(out.strip().splitlines()[-1]), wall
 
 
-def graph_run(duration: float, controller: str) -> tuple[int, float]:
+def graph_run(duration: float, controller: str, compose: bool = False) -> tuple[int, float]:
     """Steps and wall time of one lockstep run of the LIP case."""
     from gra_sil.bringup import RunOptions, run_graph
 
     report = run_graph(RunOptions(scenario="lip", controller=controller, progress=False,
-                                  duration=duration,
+                                  duration=duration, compose=compose,
                                   bag=Path(f"/tmp/gra-sil-bench-graph-{duration:g}.mcap")))
     return report.scenario.n_steps, report.wall_time
 
@@ -117,21 +119,28 @@ def two_at_once(duration: float) -> list[float]:
     return rates
 
 
-def cli_timeline(duration: float) -> tuple[float, float, float]:
+def cli_timeline(duration: float, compose: bool = False) -> tuple[float, float, float]:
     """``gra-sil run`` as a user starts it: (wall time in all, seconds from the command to
     step 0, seconds from the last step to the command's exit), from the plant's log stamps."""
     bag = Path(f"/tmp/gra-sil-bench-cli-{duration:g}.mcap")
     start = time.time()
     subprocess.run([str(Path(sys.executable).with_name("gra-sil")), "run", "lip", "--duration",
-                    str(duration), "--bag", str(bag), "--quiet"], check=True,
-                   stdout=subprocess.DEVNULL)
+                    str(duration), "--bag", str(bag), "--quiet", *(["--compose"] * compose)],
+                   check=True, stdout=subprocess.DEVNULL)
     end = time.time()
-    log = (bag.with_suffix(".logs") / "plant.log").read_text()
+    log = (bag.with_suffix(".logs") / ("container.log" if compose else "plant.log")).read_text()
     stamps = {what: float(m.group(1)) for what, pattern in
               (("first", r"\[(\d+\.\d+)\] \[gra_plant\]: all nodes ready"),
                ("last", r"\[(\d+\.\d+)\] \[gra_plant\]: last step done"))
               if (m := re.search(pattern, log))}
     return end - start, stamps["first"] - start, end - stamps["last"]
+
+
+def composed(args: argparse.Namespace) -> tuple[float, tuple[float, float, float]]:
+    """``--compose``: steady-state steps/s (long minus short run) and the short run's timeline."""
+    n_s, w_s = graph_run(args.short, args.controller, compose=True)
+    n_l, w_l = graph_run(args.long, args.controller, compose=True)
+    return (n_l - n_s) / (w_l - w_s), cli_timeline(args.short, compose=True)
 
 
 def main() -> int:
@@ -171,6 +180,15 @@ def main() -> int:
          to_step0 + to_exit, "s", "bare ring's own start + stop", ring_overhead,
          higher_is_better=False,
          note=f"step 0 after {to_step0:.2f} s, exit {to_exit:.2f} s after; {wall:.2f} s in all")
+    steady_c, (wall_c, to_step0_c, to_exit_c) = composed(args)
+    print(f"--compose, steady         : {steady_c:8.0f} steps/s; gra-sil run {args.short:g} s: "
+          f"wall {wall_c:.2f} s, step 0 after {to_step0_c:.2f} s, exit {to_exit_c:.2f} s after")
+    for name, value in (("bare 4-process ring", ring_rate), ("the default layout", steady)):
+        emit("lockstep graph", f"--compose: steady state, LIP/{args.controller}", steady_c,
+             "steps/s", name, value)
+    emit("lockstep graph", f"--compose: gra-sil run {args.short:g} s in all", wall_c, "s",
+         "the default layout", wall, higher_is_better=False,
+         note=f"step 0 after {to_step0_c:.2f} s, exit {to_exit_c:.2f} s after the last step")
     pair = two_at_once(args.long)
     solo = n_l / w_l
     print(f"two runs at once          : {pair[0]:8.0f} and {pair[1]:8.0f} steps/s, alone "

@@ -3,7 +3,9 @@
 Each run is the ``normal`` case with FTC through the graph in realtime (the plant steps on its
 wall-clock timer and holds the last deflection when the chain is late), as ``gra-sil run
 --clock realtime`` runs it by default: SCHED_FIFO nodes with locked memory.  The baseline is the
-same 200 Hz run at normal scheduling (``--rt-priority 0``), in the same benchmark run.
+same 200 Hz run at normal scheduling (``--rt-priority 0``), in the same benchmark run.  Each rate
+is run twice: the four nodes as separate processes (the default), and in one process
+(``--compose``), whose chain crosses no process boundary.
 
 Figures per run, from the plant's final report in the bag:
 
@@ -24,16 +26,17 @@ from pathlib import Path
 from table import emit
 
 
-def realtime_run(rate: float, seconds: float, priority: int | None) -> dict[str, float]:
+def realtime_run(rate: float, seconds: float, priority: int | None,
+                 compose: bool = False) -> dict[str, float]:
     """The plant's timing figures of one realtime run (ms; overruns in % of the steps)."""
     from gra_analysis.runs import load_run
     from gra_sil.bringup import RunOptions, run_graph
 
-    tag = "normal-sched" if priority == 0 else "fifo"
+    tag = ("normal-sched" if priority == 0 else "fifo") + ("-composed" if compose else "")
     bag = Path(f"/tmp/gra-sil-bench-rt-{rate:g}-{tag}.mcap")
     run_graph(RunOptions(scenario="normal", controller="ftc", clock="realtime", rate=rate,
                          duration=seconds, bag=bag, progress=False, rt_priority=priority,
-                         timeout=seconds + 120.0))
+                         timeout=seconds + 120.0, compose=compose))
     plant = load_run(bag).diagnostics["gra/plant"]
     steps = float(plant["step"])
     missed = float(plant["overruns_held"]) + float(plant.get("periods_skipped", 0))
@@ -52,20 +55,21 @@ def main() -> int:
     print(f"200 Hz, normal scheduling: {base['missed']:.0f} of {base['steps']:.0f} steps missed "
           f"({base['overruns_pct']:.3f} %), jitter p99 {base['jitter_p99']:.3f} ms, latency "
           f"p99 {base['latency_p99']:.3f} ms", flush=True)
-    for rate in (float(r) for r in args.rates.split(",")):
-        got = realtime_run(rate, args.seconds, priority=None)
-        print(f"{rate:g} Hz, SCHED_FIFO: {got['missed']:.0f} of {got['steps']:.0f} steps missed "
+    for rate, compose in ((float(r), c) for r in args.rates.split(",") for c in (False, True)):
+        got = realtime_run(rate, args.seconds, priority=None, compose=compose)
+        how = f"{rate:g} Hz{', --compose' if compose else ''}"
+        print(f"{how}, SCHED_FIFO: {got['missed']:.0f} of {got['steps']:.0f} steps missed "
               f"({got['overruns_pct']:.3f} %), jitter p99 {got['jitter_p99']:.3f} ms max "
               f"{got['jitter_max']:.3f}, latency p50/p99/max {got['latency_p50']:.3f}/"
               f"{got['latency_p99']:.3f}/{got['latency_max']:.3f} ms", flush=True)
         ref = "200 Hz, normal scheduling"
-        emit("realtime", f"{rate:g} Hz, {args.seconds:g} s: deadlines missed", got["overruns_pct"],
+        emit("realtime", f"{how}, {args.seconds:g} s: deadlines missed", got["overruns_pct"],
              "%", ref, base["overruns_pct"], higher_is_better=False,
              note=f"{got['missed']:.0f} of {got['steps']:.0f} steps")
-        emit("realtime", f"{rate:g} Hz: step-start jitter p99", got["jitter_p99"], "ms", ref,
+        emit("realtime", f"{how}: step-start jitter p99", got["jitter_p99"], "ms", ref,
              base["jitter_p99"], higher_is_better=False,
              note=f"max {got['jitter_max']:.2f} ms")
-        emit("realtime", f"{rate:g} Hz: sensor-to-deflection latency p99", got["latency_p99"],
+        emit("realtime", f"{how}: sensor-to-deflection latency p99", got["latency_p99"],
              "ms", ref, base["latency_p99"], higher_is_better=False,
              note=f"p50 {got['latency_p50']:.2f}, max {got['latency_max']:.2f} ms")
     return 0
