@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.linalg import eigh
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
 _GAUSS_X = 0.5 * (_GAUSS_X + 1.0)
@@ -321,6 +320,9 @@ def cantilever_frequencies(
     nodes = np.column_stack([np.zeros_like(ys), ys])
     elems = [Element(i, i + 1, ei, gj, m, 0.0, ip, "beam") for i in range(len(ys) - 1)]
     model = assemble(nodes, elems, [(0, 0), (0, 1), (0, 2)], [])
+    # Imported here: validating a configuration needs this module, not scipy (0.1-0.3 s).
+    from scipy.linalg import eigh
+
     lam, vec = eigh(model.K, model.M)
     twist_dofs = model.dof[1:, 2]
     f_b = f_t = math.nan

@@ -48,9 +48,9 @@ def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
             )
         model = StateSpaceModel.load(scenario.plant_matrices)
         return model, model
-    from gra_plant.builder import build_model
     from gra_plant.config import load_aircraft_config
     from gra_plant.fe_config import is_model_description
+    from gra_plant.model_cache import cached_build
 
     if scenario.plant_config and is_model_description(scenario.plant_config):
         # a Nastran/DLM model description (models/dc3.yaml): its own builder, no perturbations
@@ -62,10 +62,10 @@ def plant_models(scenario: Scenario) -> tuple[StateSpaceModel, StateSpaceModel]:
         model = build_fe_model(scenario.plant_config)
         return model, model
     config = load_aircraft_config(scenario.plant_config)
-    nominal = build_model(config)
+    nominal = cached_build(config)
     if not scenario.perturb:
         return nominal, nominal
-    return nominal, build_model(config, perturb=dict(scenario.perturb))
+    return nominal, cached_build(config, perturb=dict(scenario.perturb))
 
 
 class PlantRuntime:

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.linalg import eigh
 
 from gra_plant.beam import BeamModel, Element, StructureError, assemble, cantilever_frequencies
 
@@ -369,6 +368,9 @@ def modal_analysis(model: BeamModel, n_modes: int) -> Modes:
     mass = float(model.mass_m.sum())
     x_cg = float(model.mass_m @ model.mass_xy[:, 0] / mass)
     phi_r = rigid_modes(model, x_cg)
+    # Imported here: validating a configuration needs this module, not scipy (0.1-0.3 s).
+    from scipy.linalg import eigh
+
     lam, vec = eigh(model.K, model.M)
     scale = max(abs(lam[-1]), 1.0)
     if abs(lam[0]) > 1e-8 * scale or abs(lam[1]) > 1e-8 * scale or lam[2] < 1e-6 * scale * 1e-3:
