@@ -392,4 +392,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gra_sil.console import exit_now
+
+    exit_now(main())
