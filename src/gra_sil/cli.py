@@ -392,6 +392,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from gra_sil.console import exit_now
+    from gra_sil.exits import exit_now
 
     exit_now(main())

@@ -10,14 +10,12 @@ Ctrl-C before that (the interpreter's own start-up) is beyond any code of ours.
 
 from __future__ import annotations
 
-import os
 import sys
-from typing import NoReturn
+
+from gra_sil.exits import exit_now
 
 #: The shell's exit status for a process ended by SIGINT (128 + 2).
 INTERRUPTED = 130
-#: Commands whose process skips the interpreter's teardown once the command has returned.
-FAST_EXIT = frozenset({"run", "node", "fault"})
 
 
 def main() -> int:
@@ -30,22 +28,6 @@ def main() -> int:
         _say_interrupted()
         return INTERRUPTED
     exit_now(status)
-
-
-def exit_now(status: int) -> NoReturn:
-    """End the process with ``status``; for the commands of :data:`FAST_EXIT`, without the
-    interpreter's teardown.
-
-    Those commands have closed everything by the time they return (bag, participant, domain
-    lease, child processes); what the teardown would still do is unload rclpy and Fast DDS's
-    static objects, 0.3 s of every ``gra-sil run`` after the bag was closed.
-    """
-    command = next((arg for arg in sys.argv[1:] if not arg.startswith("-")), "")
-    sys.stdout.flush()
-    sys.stderr.flush()
-    if command in FAST_EXIT:
-        os._exit(status)
-    sys.exit(status)
 
 
 def _say_interrupted() -> None:
