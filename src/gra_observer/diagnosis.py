@@ -33,6 +33,16 @@ that the estimate's standard deviation is below ``pe_std``; else the LOE and LIP
 are withheld and the surface is reported "fault of undetermined kind" (a probing command,
 ``controller.ftc.probe``, supplies the excitation).
 
+What is reported is held to stricter rules than what wins a window, so that a kind, once
+shown, is the right one (``Diagnoser._evaluate``): a kind is shown once it has won several
+windows in a row with a steady size (an oscillation's frequency, an LOE's ``l``, a small
+lock's position: while the window straddles the onset they slide); an LOE or a lock near
+neutral must fit the window down to the noise (a residual check: a solid OFC not yet
+resolved looks like either, with its oscillation left over); an oscillation at the very
+bottom of the band is a trend; liquid and solid are not swapped while the surface is too
+still to tell them apart.  An identified LOE's ``l`` is the information-weighted mean of its
+best-excited windows', so that it does not wander when the surfaces come to rest.
+
 Sensor noise reaches ``d_hat`` coloured (the estimator low-passes it); the likelihoods are
 computed as if it were white with the design's standard deviation ``d_std`` and divided by
 ``noise_dof``, the number of correlated samples that count as one (measured, README).
@@ -52,6 +62,7 @@ from gra_contract.config import load, setting, validate
 from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS, KIND_UNDETERMINED
 from gra_design.linear import DesignError
 from gra_observer.fault_response import FaultResponse
+from gra_observer.tone_search import _golden, _lstsq, _ToneEnergy
 
 #: Kind codes as in ``gra_contract.topics.FAULT_KINDS``, plus ``KIND_UNDETERMINED`` (-1): a
 #: fault is detected but its kind is not (yet) identified.
@@ -66,6 +77,21 @@ _NPAR = {LOE: 1, LIP: 1, OFC_LIQUID: 3, OFC_SOLID: 3}  # frequency counts as a p
 
 #: Periodogram peak over the band's median below which no oscillation is looked for.
 _PEAK_RATIO = 8.0
+#: Windows of an identified LOE kept for its l_hat (Diagnoser._loe_l): 5 s at 0.1 s.
+_LOE_KEEP = 50
+#: Largest change of an LOE's l_hat, and of a lock's position (rad), between two evaluations
+#: for the kind to count as steady (Diagnoser._steady).
+_STEADY_L = 0.02
+_STEADY_LOCK = math.radians(0.1)
+#: A lock farther than this from neutral (rad) is told from a dead surface (an LOE near
+#: l = 0, a solid OFC not yet resolved) by its step alone: its position is not required to
+#: be steady, nor its residual small (Diagnoser._steady, Diagnoser._adequate).
+_LOCK_CLEAR = math.radians(2.0)
+#: Margin (rad) around [0, u_h], where an LOE holds a surface (Diagnoser._adequate).
+_LOE_RANGE_MARGIN = math.radians(0.25)
+#: An oscillation whose refined frequency lies within this fraction of f_min above it is
+#: a trend (a step in the window), not an oscillation (Diagnoser._frequencies).
+_EDGE = 0.05
 
 
 class DiagnosisError(DesignError):
@@ -103,6 +129,12 @@ class DiagnosisParams:
         Smallest OFC amplitude reported as an oscillation (rad).
     pe_std : float
         Largest standard deviation of ``l_hat`` for which an LOE decision is made.
+    misfit_max : float
+        Largest residual variance per sample, in noise units, of an LOE or lock fit for it
+        to be reported (:meth:`Diagnoser._adequate`).
+    pe_relative : float
+        Once an LOE is identified, a later window's ``l_hat`` counts only if its information
+        is at least this fraction of the best window's so far (:meth:`Diagnoser._loe_l`).
     feed_observer : bool
         Give an identified oscillation to the observer as a known input
         (:meth:`Diagnoser.predicted`), so that its state estimate follows it.
@@ -121,6 +153,8 @@ class DiagnosisParams:
     confidence: float = setting(0.9, gt=0.0, lt=1.0)
     min_amplitude: float = setting(math.radians(0.2), dim="angle", gt=0.0)
     pe_std: float = setting(0.02, gt=0.0)
+    pe_relative: float = setting(0.5, gt=0.0, le=1.0)
+    misfit_max: float = setting(2.2, gt=0.0)
     feed_observer: bool = True
 
     def __post_init__(self) -> None:
@@ -146,7 +180,9 @@ class _Fit:
     p: float = 0.0  # lock (LIP)
     alpha: complex = 0j  # oscillation d = Re(alpha exp(j w t))
     f: float = 0.0
-    excited: bool = True  # LOE: enough excitation for l to be trusted
+    excited: bool = True  # u_h excited enough to trust an LOE's l (lock: to tell it from one)
+    info: float = 0.0  # LOE: information on a, 1 / var(a), discounted by the misfit
+    misfit: float = 0.0  # LOE, LIP: residual variance per sample, noise units
 
 
 class Diagnoser:
@@ -206,9 +242,9 @@ class Diagnoser:
         self.best: _Fit | None = None
         self.identified: _Fit | None = None
         self.l_general = 1.0
+        self._loe: list[tuple[float, float]] = []  # (a, information) of the LOE's windows
         self._row = self._healthy_row()
 
-    # -- per step ------------------------------------------------------------------------------
     def step(self, t_prev: float, d_hat: list[float], u_h: list[float],
              known: list[float] | None = None) -> None:
         """Take one observer step: ``d_hat[k]`` and ``u_h[k]``, the replica of the healthy
@@ -253,7 +289,6 @@ class Diagnoser:
         """The diagnosis fields (``PER_SURFACE`` per surface, surfaces in order)."""
         return self._row
 
-    # -- evaluation ----------------------------------------------------------------------------
     def _window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t`` (W), ``d_hat / sigma`` (W, nu) and the filtered ``u_h`` responses over sigma
         (W, nu, nu) of the window, oldest first."""
@@ -296,27 +331,90 @@ class Diagnoser:
             self._row = self._make_row()
             return
         k_best = min(mine, key=lambda q: fits[q].score)
+        if self._sister(fits[k_best]) and not fits[k_best].excited:
+            return  # liquid or solid cannot be told apart here: the window says nothing new
         # probability of the kind among this surface's hypotheses and healthy
         conf = float(post[1 + k_best] / (post[0] + sum(post[1 + q] for q in mine)))
         self.confidence = conf
         steady = self._steady(fits[k_best])
-        if conf >= p.confidence and ratio > p.detect and fits[k_best].excited and steady:
+        if (conf >= p.confidence and ratio > p.detect and steady and self._adequate(
+                fits[k_best]) and (fits[k_best].excited or fits[k_best].kind != LOE)):
             # an LOE seen without excitation, or a kind not yet steady, keeps the earlier
             # identification (or none)
-            self.identified = fits[k_best]
-            self.l_general = self._l_general(t, ys, ps, fits[k_best])
+            self.identified = fit = fits[k_best]
+            if fit.kind == LOE:
+                self.l_general = self._loe_l(fit)
+            else:
+                self._loe.clear()
+                self.l_general = self._l_general(t, ys, ps, fit)
         self._row = self._make_row()
+
+    def _loe_l(self, fit: _Fit) -> float:
+        """The identified LOE's ``l_hat``: the information-weighted mean of its windows'
+        estimates, over the windows whose information (``fit.info``: ``1 / var(a)``,
+        discounted by the window's misfit) is at least ``pe_relative`` of the best one's.
+
+        When the surfaces come to rest after the gust, a window's estimate wanders (by several
+        nominal standard deviations), so the report keeps what the well-excited windows said;
+        a window straddling the onset fits badly and its misfit discounts it
+        (persistent-excitation gating of the update: Astrom and Wittenmark, *Adaptive
+        Control*, 2nd ed., 1995, Sec. 2.4).  The latest ``_LOE_KEEP`` are kept."""
+        h = self._loe
+        h.append((fit.a, fit.info))
+        floor = self.params.pe_relative * max(info for _, info in h)
+        h[:] = [e for e in h if e[1] >= floor][-_LOE_KEEP:]
+        total = sum(info for _, info in h)
+        return 1.0 + sum(a * info for a, info in h) / total
+
+    def _sister(self, fit: _Fit) -> bool:
+        """Whether ``fit`` is the other OFC kind (liquid for solid, or the reverse) of the
+        identified oscillation's surface.  The two differ by the surface's own ``-u_h``
+        term only, so that with the surface barely moving (``fit.excited`` false: the
+        excitation check of the LOE) the window cannot choose between them; the earlier
+        choice, made when it could, is kept."""
+        held = self.identified
+        return (held is not None and held.surface == fit.surface
+                and {held.kind, fit.kind} == {OFC_LIQUID, OFC_SOLID})
+
+    def _adequate(self, fit: _Fit) -> bool:
+        """Whether an LOE or lock fit explains the window down to the noise: its residual
+        variance per sample (noise units, about 1 for the right model) is at most
+        ``misfit_max`` (a chi-square check of the residual, the classical validation of a
+        fitted model: Ljung 1999, Sec. 16.6).  A solid OFC whose oscillation is not yet in
+        the bank fits as a lock near 0 (or an LOE near ``l = 0``), an OFC at the bottom of
+        the band as an LOE; the oscillation left in their residual shows them wrong.  An
+        oscillation's fit is not checked: a rate-limited one is clipped, and its residual
+        holds the clipped wave's harmonics; nor is a lock beyond ``_LOCK_CLEAR``, whose step
+        tells it from a dead surface, and whose residual, while the window still straddles
+        its onset, holds the step's healthy part.
+
+        A lock whose position lies between 0 and the healthy deflection's extremes over the
+        window (to ``_LOE_RANGE_MARGIN``), where an LOE would hold the surface, is reported
+        only if the surface moves enough to tell the two apart (``fit.excited`` of a lock,
+        set in :meth:`_fits`): a still surface at ``l u_h`` is either."""
+        if fit.kind == LIP and not fit.excited:
+            return False  # as much an LOE as a lock: _fits
+        if fit.kind not in (LOE, LIP) or (fit.kind == LIP and abs(fit.p) > _LOCK_CLEAR):
+            return True
+        return fit.misfit <= self.params.misfit_max
 
     def _steady(self, fit: _Fit) -> bool:
         """Whether ``fit``'s kind has been the best hypothesis on its surface for
         ``kind_confirm`` evaluations in a row (an oscillation also at the same frequency, to
-        2 %).  While the window still straddles the onset, the fault looks like something
-        else for a moment: a lock's step like a slow oscillation, a solid OFC's first cycles
-        like a loss of effectiveness; those passing winners are not reported."""
+        2 %), an LOE at the same ``l`` (to ``_STEADY_L``), a lock at the same position (to
+        ``_STEADY_LOCK``).  While the window still straddles the onset, the fault looks like
+        something else for a moment: a lock's step like a slow oscillation, a solid OFC's
+        first cycles like a loss of effectiveness or a lock; such a fit's size slides as
+        the window does (the share of the window after the onset grows), so those passing
+        winners are not reported."""
         prev = self._run_prev
-        same = (prev is not None and prev.kind == fit.kind and prev.surface == fit.surface
-                and (fit.kind not in (OFC_LIQUID, OFC_SOLID)
-                     or abs(fit.f - prev.f) <= 0.02 * prev.f))
+        same = prev is not None and prev.kind == fit.kind and prev.surface == fit.surface
+        if same and fit.kind in (OFC_LIQUID, OFC_SOLID):
+            same = abs(fit.f - prev.f) <= 0.02 * prev.f
+        elif same and fit.kind == LOE:
+            same = abs(fit.a - prev.a) <= _STEADY_L
+        elif same and abs(fit.p) <= _LOCK_CLEAR:
+            same = abs(fit.p - prev.p) <= _STEADY_LOCK
         self._run = self._run + 1 if same else 1
         self._run_prev = fit
         return self._run >= self.params.kind_confirm
@@ -339,22 +437,35 @@ class Diagnoser:
         a = np.clip(np.einsum("tj,tji->i", ys, ps) / np.where(raa > 0.0, raa, 1.0), -1.0, 0.0)
         res = ys[:, :, None] - a * ps
         loe_rss = np.einsum("tji,tji->i", res, res)
+        n_all = self.W * self.nu
+        # information on a: 1 / var(a), discounted by the residual variance per sample (noise
+        # units, about 1 when the model fits)
+        info = raa / (kappa * np.maximum(loe_rss / n_all, 1.0))
         # A lock needs no excitation: with u_h still, an LOE gives d ~ 0, a lock d = p.
         lock = np.mean(np.diagonal(zs, axis1=1, axis2=2), axis=0)  # d = p - u_h
         lip_rss = energy[:, 1] - self.W * lock * lock
+        # where an LOE would hold the surface in this window: between 0 and u_h (sigma units)
+        u_own = np.diagonal(ps, axis1=1, axis2=2)
+        margin = _LOE_RANGE_MARGIN / self.sigma
+        like_loe = ((lock >= np.minimum(np.min(u_own, axis=0), 0.0) - margin)
+                    & (lock <= np.maximum(np.max(u_own, axis=0), 0.0) + margin))
         out: list[_Fit] = []
         for i in range(self.nu):
+            excited = bool(raa[i] > 0.0 and math.sqrt(kappa / raa[i]) <= p.pe_std)
             if raa[i] > 0.0:
                 out.append(_Fit(LOE, i, float(loe_rss[i]) / (2 * kappa) + pen * _NPAR[LOE],
-                                a=float(a[i]), excited=math.sqrt(kappa / raa[i]) <= p.pe_std))
+                                a=float(a[i]), excited=excited, info=float(info[i]),
+                                misfit=float(loe_rss[i]) / n_all))
             out.append(_Fit(LIP, i, float(lip_rss[i]) / (2 * kappa) + pen * _NPAR[LIP],
-                            p=float(lock[i] * self.sigma[i])))
+                            p=float(lock[i] * self.sigma[i]), misfit=float(lip_rss[i]) / n_all,
+                            excited=excited or not bool(like_loe[i])))
             for m, (f_hat, _) in enumerate(tones):
                 for v, kind in enumerate((OFC_LIQUID, OFC_SOLID)):
                     alpha = complex(alphas[m, i, v])
                     if abs(alpha) >= p.min_amplitude:
                         out.append(_Fit(kind, i, float(tone_rss[m, i, v]) / (2 * kappa)
-                                        + pen * _NPAR[kind], alpha=alpha, f=f_hat))
+                                        + pen * _NPAR[kind], alpha=alpha, f=f_hat,
+                                        excited=excited))
         return out
 
     def _tone_fits(self, t: np.ndarray, ys: np.ndarray, zs: np.ndarray, energy: np.ndarray,
@@ -434,8 +545,9 @@ class Diagnoser:
         hi = np.minimum(f0 + half, self.params.f_max)
         refined = _golden(_ToneEnergy(t, sigs[first]), lo, hi)
         out: list[float] = []
+        edge = (1.0 + _EDGE) * self.params.f_min
         for f_peak, f_fit in zip(f0, refined, strict=True):
-            if not any(abs(f_peak - f) < half for f in out):
+            if not any(abs(f_peak - f) < half for f in out) and f_fit >= edge:
                 out.append(float(f_fit))
         return out
 
@@ -462,7 +574,6 @@ class Diagnoser:
         coef, _ = _lstsq(np.column_stack(cols), ys.ravel())
         return float(min(max(1.0 + coef[0], 0.0), 1.0))
 
-    # -- output --------------------------------------------------------------------------------
     def _healthy_row(self) -> list[float]:
         return [float(HEALTHY), 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0] * self.nu
 
@@ -486,77 +597,3 @@ class Diagnoser:
         n = len(PER_SURFACE)
         row[n * self.surface : n * (self.surface + 1)] = vals
         return row
-
-
-def _lstsq(R: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least squares through the normal equations (two or four columns): coefficients and the
-    residual sum of squares."""
-    G = R.T @ R
-    b = R.T @ y
-    try:
-        c = np.linalg.solve(G, b)
-    except np.linalg.LinAlgError:
-        c = np.linalg.lstsq(R, y, rcond=None)[0]
-    return c, float(y @ y - b @ c)
-
-
-class _ToneEnergy:
-    """Minus the energy of signals ``sigs[k]`` (channels, W) explained by ``[1, cos, sin]`` at
-    ``f[k]`` (summed over the channels), for the golden-section search.
-
-    The constant's share, ``(sum x)^2 / W``, does not depend on ``f`` and is left out; what
-    remains is the de-meaned signal's projection ``P = x . exp(j w t)`` on the de-meaned
-    ``cos`` and ``sin``.  With ``S1``, ``S2`` the window sums of ``exp(j w t)`` and
-    ``exp(2 j w t)``, their 2 x 2 Gram matrix is ``a I + [[Re b, Im b], [Im b, -Re b]]`` with
-    ``a = (W - |S1|^2 / W) / 2`` and ``b = (S2 - S1^2 / W) / 2``, whose inverse gives the
-    energy ``(a |P|^2 - Re(conj(b) P^2)) / (a^2 - |b|^2)`` per channel."""
-
-    def __init__(self, t: np.ndarray, sigs: np.ndarray) -> None:
-        self.jtau = 2j * math.pi * (t - t[0])
-        self.n = float(t.size)
-        # (K, channel + 1, W): the de-meaned signals and a row of ones, whose projection is S1
-        self.x = np.concatenate([sigs - sigs.mean(axis=2, keepdims=True),
-                                 np.ones((sigs.shape[0], 1, t.size))], axis=1)
-
-    def __call__(self, f: list[float]) -> list[float]:
-        # numpy for the window sums, plain complex arithmetic for the few per-signal terms
-        n = self.n
-        e = np.exp(np.multiply.outer(f, self.jtau))  # (K, W)
-        s2s = np.einsum("kw,kw->k", e, e).tolist()
-        out = []
-        for s2, proj in zip(s2s, (self.x @ e[:, :, None]).tolist(), strict=True):
-            s1 = proj[-1][0]
-            a = 0.5 * (n - (s1.real * s1.real + s1.imag * s1.imag) / n)
-            b = 0.5 * (s2 - s1 * s1 / n)
-            quad = 0.0
-            for (p,) in proj[:-1]:
-                quad += a * (p.real * p.real + p.imag * p.imag) - (b.conjugate() * p * p).real
-            out.append(-quad / (a * a - (b.real * b.real + b.imag * b.imag)))
-        return out
-
-
-def _golden(fun, lo: np.ndarray, hi: np.ndarray, iters: int = 9) -> list[float]:
-    """Minimisers of unimodal functions on ``[lo, hi]`` by golden-section search, several
-    problems at once: ``fun`` maps a list of abscissae (one per problem) to the list of
-    their values, so that each step costs one batched evaluation."""
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = [float(x) for x in lo], [float(x) for x in hi]
-    c = [bk - g * (bk - ak) for ak, bk in zip(a, b, strict=True)]
-    d = [ak + g * (bk - ak) for ak, bk in zip(a, b, strict=True)]
-    fc, fd = fun(c), fun(d)
-    for _ in range(iters):
-        left = [x < y for x, y in zip(fc, fd, strict=True)]
-        for k, lk in enumerate(left):
-            if lk:  # the minimum is in [a, d]
-                b[k], d[k], fd[k] = d[k], c[k], fc[k]
-                c[k] = b[k] - g * (b[k] - a[k])
-            else:
-                a[k], c[k], fc[k] = c[k], d[k], fd[k]
-                d[k] = a[k] + g * (b[k] - a[k])
-        new = fun([ck if lk else dk for ck, dk, lk in zip(c, d, left, strict=True)])
-        for k, (lk, v) in enumerate(zip(left, new, strict=True)):
-            if lk:
-                fc[k] = v
-            else:
-                fd[k] = v
-    return [0.5 * (ak + bk) for ak, bk in zip(a, b, strict=True)]
