@@ -53,7 +53,7 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Counts and statistics of a study (JSON-ready)."""
     confusion: Counter[tuple[str, str]] = Counter()
     delays, groups = [], {}
-    false_alarms = mistakes = 0
+    false_alarms = mistakes = wrong_surfaces = wrong_kinds = 0
     for r in results:
         truth = label(r["surface"], r["kind"])
         pred = label(r["declared_surface"], r["declared_kind"])
@@ -64,6 +64,8 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         wrong = set(r["ever_declared"]) - {r["surface"]}
         wrong_kind = set(r["kinds_after_onset"]) - {r["kind"], "undetermined"}
         mistakes += bool(wrong or wrong_kind)
+        wrong_surfaces += bool(wrong)
+        wrong_kinds += bool(wrong_kind)
         if r["declared_surface"] == r["surface"] and r["t_detect"] >= 0:
             delays.append(r["t_detect"] - r["onset"])
         e = _errors(r)
@@ -83,6 +85,8 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return {
         "cases": len(results), "healthy_cases": n_healthy, "false_alarms": false_alarms,
         "faulty_cases_with_a_wrong_surface_or_kind_ever": mistakes,
+        "faulty_cases_with_a_wrong_surface_ever": wrong_surfaces,
+        "faulty_cases_with_a_wrong_kind_ever": wrong_kinds,
         "confusion": {f"{a} -> {b}": n for (a, b), n in sorted(confusion.items())},
         "delay_s": ({"median": float(np.median(delays)), "worst": float(np.max(delays)),
                      "n": len(delays)} if delays else {}),
@@ -96,7 +100,10 @@ def markdown(summary: dict[str, Any], probe_deg: float) -> str:
              f"{probe_deg:g} deg; false alarms {summary['false_alarms']} of "
              f"{summary['healthy_cases']} healthy runs; faulty runs with a wrong surface or "
              "kind declared at any time: "
-             f"{summary['faulty_cases_with_a_wrong_surface_or_kind_ever']}.",
+             f"{summary['faulty_cases_with_a_wrong_surface_or_kind_ever']} (a wrong surface: "
+             f"{summary['faulty_cases_with_a_wrong_surface_ever']}; a wrong kind on "
+             "the right surface, shown at any time after the onset: "
+             f"{summary['faulty_cases_with_a_wrong_kind_ever']}).",
              ""]
     d = summary["delay_s"]
     if d:
