@@ -136,7 +136,7 @@ def test_runs_with_cached_designs_equal_fresh_runs(tmp_path, monkeypatch):
         monkeypatch.setenv("GRA_SIL_CACHE", env)
         results[label] = {c: run(sc, c, models).arrays for c in ("ftc", "sof", "ol")}
     assert {p.name.split("-")[0] for p in (tmp_path / "c").glob("*.npz")} == {
-        "observer", "reference", "ftc", "sof", "sofgain", "zoh"}
+        "observer", "reference", "ftc", "sof", "sofgain", "zoh", "faultresponse"}
     for label in ("warm", "off"):
         for ctrl, arrays in results[label].items():
             for key, arr in arrays.items():

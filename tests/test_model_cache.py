@@ -28,7 +28,7 @@ def test_cached_model_is_the_built_one_to_the_bit(tmp_path, monkeypatch):
     cfg = load_aircraft_config(None)
     built = build_model(cfg, perturb={"stiffness": 0.05})
     first = cached_build(cfg, {"stiffness": 0.05})  # a miss: built and stored
-    assert list(tmp_path.glob("plant-model-*.npz"))
+    assert list(tmp_path.glob("plantmodel-*.npz"))
     again = cached_build(cfg, {"stiffness": 0.05})  # a hit
     _assert_same(built, first)
     _assert_same(built, again)

@@ -75,16 +75,31 @@ class FaultResponse:
         self.N = np.vstack([JB, G @ JB])
         self.n = n + nu
         self.nu = nu
-        rho = float(np.max(np.abs(np.linalg.eigvals(self.M))))
+        self._n_grid = int(round(GRID_MAX_HZ / GRID_STEP_HZ)) + 1
+        rho, self._grid = self._cached_table()
         if not rho < 1.0:
             raise FaultResponseError(f"the d -> d_hat map is not Schur (spectral radius "
                                      f"{rho:.6f}): the estimator of Eq. 21 would diverge")
-        self._n_grid = int(round(GRID_MAX_HZ / GRID_STEP_HZ)) + 1
-        self._grid = self._table()
         #: Whether the grid came from the Schur form (else: dense solves, see _table).
         self.tabulated = self._grid is not None
         if self._grid is None:
             self._grid = np.stack([self.exact(q * GRID_STEP_HZ) for q in range(self._n_grid)])
+
+    def _cached_table(self) -> tuple[float, np.ndarray | None]:
+        """The map's spectral radius and :meth:`_table` (``None`` when the map is not Schur),
+        from the design cache: both depend only on ``M``, ``N``, the step and the grid, and
+        computing them imports scipy, 0.3-0.4 s of every observer's start."""
+        from gra_design.cache import cached
+
+        def compute() -> dict[str, object]:
+            rho = float(np.max(np.abs(np.linalg.eigvals(self.M))))
+            return {"rho": rho, "grid": self._table() if rho < 1.0 else None}
+
+        value, _hit, _path = cached(
+            "faultresponse", (self.M, self.N, self.dt, GRID_STEP_HZ, GRID_MAX_HZ,
+                               TABLE_TOLERANCE), compute, dict, dict,
+            modules=("gra_observer.fault_response",))
+        return float(value["rho"]), value["grid"]
 
     def _table(self) -> np.ndarray | None:
         """``T`` on the whole grid from the balanced complex Schur form (module docstring),

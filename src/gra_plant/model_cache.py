@@ -60,6 +60,6 @@ def cached_build(config: dict[str, Any], perturb: dict[str, Any] | None = None
 
         return build_model(config, perturb=perturb)
 
-    model, _hit, _path = cache.cached("plant-model", (config, perturb or {}, _builder_source()),
+    model, _hit, _path = cache.cached("plantmodel", (config, perturb or {}, _builder_source()),
                                       build, _pack, _unpack)
     return model
