@@ -77,12 +77,12 @@ from gra_sil.endings import (
     stop_processes,
 )
 from gra_sil.external import ExternalNodes
-from gra_sil.processes import NodeProcess, child_setup
+from gra_sil.processes import NodeProcess
 
 __all__ = [
     "CONTAINER", "EXIT_GRACE_S", "HANG_S", "RECORDER", "ExitWatchdog", "GraphError", "GraphPlan",
     "HangWatchdog", "NodeProcess", "RunEnd", "RunReport", "StopSignals", "Supervisor",
-    "child_setup", "describe_exit", "stop_processes",
+    "describe_exit", "stop_processes",
 ]
 
 #: The process that holds all four nodes with ``--compose`` (``GraphPlan.composed``).

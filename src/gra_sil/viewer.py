@@ -12,9 +12,7 @@ the nodes).
 
 from __future__ import annotations
 
-import functools
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -25,7 +23,7 @@ from pathlib import Path
 
 from gra_analysis.progress import Progress
 from gra_foxglove.server import ReferenceLoads, ViewerError, check_listen, parse_address
-from gra_sil.processes import child_setup
+from gra_sil.processes import NodeProcess
 
 #: Seconds the bridge has to stop on SIGTERM before SIGKILL.
 STOP_S = 2.0
@@ -68,30 +66,22 @@ def viewer_bridge(address: tuple[str, int, str] | None, env: Mapping[str, str],
     host, port, reference = address
     info = log_dir / "foxglove.json"
     info.unlink(missing_ok=True)
-    log_path = log_dir / "foxglove.log"
     cmd = [sys.executable, "-m", "gra_foxglove.node", "--ros-args",
            "-p", f"host:='{host}'", "-p", f"port:={port}", "-p", f"info:='{info}'",
            "-p", f"reference:='{reference}'"]
-    with log_path.open("wb") as log:
-        proc = subprocess.Popen(cmd, env=dict(env), stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True,
-                                preexec_fn=functools.partial(child_setup, os.getpid()))
+    bridge = NodeProcess("foxglove", cmd, env, log_dir / "foxglove.log")
     try:
-        progress.print(f"  live view: {_url(host, port, info, proc)} (Foxglove or Lichtblick: "
-                      f"open a Foxglove WebSocket connection; layout docs/foxglove/gra-sil.json)")
+        progress.print(f"  live view: {_url(host, port, info, bridge.popen)} (Foxglove or "
+                      f"Lichtblick: open a Foxglove WebSocket connection; layout "
+                      f"docs/foxglove/gra-sil.json)")
         yield
     finally:
-        code = proc.poll()
-        if code is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=STOP_S)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        elif code != 0:
+        code = bridge.poll()
+        bridge.stop(signal.SIGTERM, wait=STOP_S)  # if still running; closes its log
+        if code not in (None, 0):
             print(f"warning: the Foxglove bridge exited with status {code} during the run, "
-                  f"which went on without it; log: {log_path}", file=sys.stderr, flush=True)
+                  f"which went on without it; log: {bridge.log_path}", file=sys.stderr,
+                  flush=True)
 
 
 def _url(host: str, port: int, info: Path, proc: subprocess.Popen) -> str:
