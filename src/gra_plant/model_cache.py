@@ -13,6 +13,7 @@ to the bit: matrices as their float64 bytes, the provenance (``meta``) through e
 from __future__ import annotations
 
 import copy
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,7 @@ _NAMES = ("state_names", "input_names", "output_names", "state_units", "input_un
           "output_units")
 
 
+@functools.lru_cache(maxsize=1)  # read once per process, as the design cache's code fingerprint
 def _builder_source() -> str:
     """The text of every module of the package, in name order: what the builder's numbers
     depend on besides its inputs (this module's own text included)."""
