@@ -136,11 +136,11 @@ def cli_timeline(duration: float, compose: bool = False) -> tuple[float, float, 
     return end - start, stamps["first"] - start, end - stamps["last"]
 
 
-def composed(args: argparse.Namespace) -> tuple[float, tuple[float, float, float]]:
-    """``--compose``: steady-state steps/s (long minus short run) and the short run's timeline."""
-    n_s, w_s = graph_run(args.short, args.controller, compose=True)
-    n_l, w_l = graph_run(args.long, args.controller, compose=True)
-    return (n_l - n_s) / (w_l - w_s), cli_timeline(args.short, compose=True)
+def steady_state(args: argparse.Namespace, compose: bool = False) -> tuple[float, float]:
+    """Steady-state steps/s (the long run minus the short run) and the long run's own rate."""
+    n_s, w_s = graph_run(args.short, args.controller, compose=compose)
+    n_l, w_l = graph_run(args.long, args.controller, compose=compose)
+    return (n_l - n_s) / (w_l - w_s), n_l / w_l
 
 
 def main() -> int:
@@ -158,9 +158,7 @@ def main() -> int:
     ring_rate, ring_wall = ring(args.cycles, priority)
     pattern = graph_pattern()
     pattern_rate, _ = ring(args.cycles, priority, pattern)
-    n_s, w_s = graph_run(args.short, args.controller)
-    n_l, w_l = graph_run(args.long, args.controller)
-    steady = (n_l - n_s) / (w_l - w_s)
+    steady, solo = steady_state(args)
     ring_overhead = ring_wall - args.cycles / ring_rate
     print(f"bare 4-process rclpy ring : {ring_rate:8.0f} cycles/s, start+stop "
           f"{ring_overhead:.2f} s")
@@ -180,7 +178,8 @@ def main() -> int:
          to_step0 + to_exit, "s", "bare ring's own start + stop", ring_overhead,
          higher_is_better=False,
          note=f"step 0 after {to_step0:.2f} s, exit {to_exit:.2f} s after; {wall:.2f} s in all")
-    steady_c, (wall_c, to_step0_c, to_exit_c) = composed(args)
+    steady_c, _ = steady_state(args, compose=True)
+    wall_c, to_step0_c, to_exit_c = cli_timeline(args.short, compose=True)
     print(f"--compose, steady         : {steady_c:8.0f} steps/s; gra-sil run {args.short:g} s: "
           f"wall {wall_c:.2f} s, step 0 after {to_step0_c:.2f} s, exit {to_exit_c:.2f} s after")
     for name, value in (("bare 4-process ring", ring_rate), ("the default layout", steady)):
@@ -190,7 +189,6 @@ def main() -> int:
          "the default layout", wall, higher_is_better=False,
          note=f"step 0 after {to_step0_c:.2f} s, exit {to_exit_c:.2f} s after the last step")
     pair = two_at_once(args.long)
-    solo = n_l / w_l
     print(f"two runs at once          : {pair[0]:8.0f} and {pair[1]:8.0f} steps/s, alone "
           f"{solo:.0f}")
     for i, rate in enumerate(pair):
