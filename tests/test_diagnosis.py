@@ -13,16 +13,10 @@ import pytest
 from gra_contract.scenario import FaultEvent, load_scenario
 from gra_contract.topics import DIAGNOSIS_FIELDS, OBSERVER_DIAGNOSIS, PUBLISHER, SURFACES, TOPICS
 from gra_observer import fault_response
-from gra_observer.diagnosis import (
-    Diagnoser,
-    DiagnosisError,
-    DiagnosisParams,
-    _golden,
-    _lstsq,
-    _ToneEnergy,
-)
+from gra_observer.diagnosis import Diagnoser, DiagnosisError, DiagnosisParams
 from gra_observer.fault_response import GRID_STEP_HZ, FaultResponse
 from gra_observer.runtime import ObserverRuntime
+from gra_observer.tone_search import _golden, _lstsq, _ToneEnergy
 from gra_plant.runtime import plant_models
 from gra_sil.identify import Case, evaluate_case
 from gra_sil.loop import run

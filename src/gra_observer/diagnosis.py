@@ -61,8 +61,9 @@ import numpy as np
 from gra_contract.config import load, setting, validate
 from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS, KIND_UNDETERMINED
 from gra_design.linear import DesignError
+from gra_observer import tone_search
 from gra_observer.fault_response import FaultResponse
-from gra_observer.tone_search import _golden, _lstsq, _ToneEnergy
+from gra_observer.tone_search import _lstsq, _ToneEnergy
 
 #: Kind codes as in ``gra_contract.topics.FAULT_KINDS``, plus ``KIND_UNDETERMINED`` (-1): a
 #: fault is detected but its kind is not (yet) identified.
@@ -222,8 +223,12 @@ class Diagnoser:
         self._state = self.response.new_filter(nu + 1)
         self._scratch = np.empty_like(self._state)
         self._inputs = np.zeros((nu, nu + 1))
+        # views: inputs [i, i] and [:, nu], the filtered u_h responses [j, i] and the known's
+        self._diag, self._known = self._inputs.reshape(-1)[:: nu + 2], self._inputs[:, nu]
+        self._out_u, self._out_known = self._state[-nu:, :nu], self._state[-nu:, nu]
         # ring buffer rows: [t of d, d_hat (nu), filtered u_h responses (nu x nu, [j, i])]
         self._buf = np.zeros((self.W, 1 + nu + nu * nu))
+        self._buf_ps = self._buf[:, 1 + nu :].reshape(self.W, nu, nu)  # a view
         self.reset()
 
     def reset(self) -> None:
@@ -257,18 +262,13 @@ class Diagnoser:
         """
         if not self.params.enabled:
             return
-        nu = self.nu
-        inp = self._inputs
-        for i in range(nu):
-            inp[i, i] = u_h[i]
-        inp[:, nu] = 0.0 if known is None else known
-        self.response.filter_step(self._state, inp, self._scratch)
-        row = self._buf[self._count % self.W]
+        self._diag[:] = u_h
+        self._known[:] = 0.0 if known is None else known
+        self.response.filter_step(self._state, self._inputs, self._scratch)
+        row = self._buf[slot := self._count % self.W]
         row[0] = t_prev
-        out = self._state[-nu:]
-        row[1 : 1 + nu] = d_hat
-        row[1 : 1 + nu] += out[:, nu]
-        row[1 + nu :] = out[:, :nu].ravel()
+        np.add(d_hat, self._out_known, out=row[1 : 1 + self.nu])  # views: no reshape a step
+        self._buf_ps[slot] = self._out_u
         self._count += 1
         if self._count >= self.W and self._count % self.every == 0:
             self._evaluate(t_prev)
@@ -292,12 +292,8 @@ class Diagnoser:
     def _window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t`` (W), ``d_hat / sigma`` (W, nu) and the filtered ``u_h`` responses over sigma
         (W, nu, nu) of the window, oldest first."""
-        nu = self.nu
-        buf = np.roll(self._buf, -(self._count % self.W), axis=0)
-        t = buf[:, 0]
-        ys = buf[:, 1 : 1 + nu] / self.sigma
-        ps = buf[:, 1 + nu :].reshape(-1, nu, nu) / self.sigma[None, :, None]
-        return t, ys, ps
+        return tone_search._ring_window(self._buf, self._buf_ps, self._count % self.W,
+                                        self.sigma)
 
     def _evaluate(self, t_now: float) -> None:
         p = self.params
@@ -484,6 +480,8 @@ class Diagnoser:
         nu, W = self.nu, self.W
         alphas = np.zeros((len(tones), nu, 2), dtype=complex)
         rss = np.zeros((len(tones), nu, 2))
+        if tones:  # complex once: each product with exp(j w t) below would cast them again
+            ys, zs = ys.astype(complex), zs.astype(complex)
         for m, (f, T) in enumerate(tones):
             e = np.exp(1j * 2.0 * math.pi * f * t)
             c = T / self.sigma[:, None]  # [channel, surface]
@@ -527,7 +525,7 @@ class Diagnoser:
         x = (sigs - sigs.mean(axis=2, keepdims=True)) * self._hann[:, 0]
         F = np.fft.rfft(x, n=self._nfft, axis=2)[:, :, self._band]
         spec = np.sum(F.real * F.real + F.imag * F.imag, axis=1)  # (signal, band bin)
-        med = np.median(spec, axis=1)
+        med = tone_search._median_rows(spec)
         q = np.argmax(spec, axis=1)  # band bin of each signal's peak
         # A tone of the sizes that matter stands tens of times above the median of the band;
         # coloured noise alone rarely reaches _PEAK_RATIO.  No candidate, no oscillation
@@ -543,7 +541,7 @@ class Diagnoser:
         f0 = self._freqs[q[first] + self._band.start]
         lo = np.maximum(f0 - half, self.params.f_min)
         hi = np.minimum(f0 + half, self.params.f_max)
-        refined = _golden(_ToneEnergy(t, sigs[first]), lo, hi)
+        refined = tone_search._golden_ahead(_ToneEnergy(t, sigs[first]).many, lo, hi)
         out: list[float] = []
         edge = (1.0 + _EDGE) * self.params.f_min
         for f_peak, f_fit in zip(f0, refined, strict=True):
