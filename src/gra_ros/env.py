@@ -39,6 +39,10 @@ RMW_IMPLEMENTATION = "rmw_fastrtps_cpp"
 FASTDDS_PROFILES = Path(__file__).resolve().parent / "data" / "fastdds_profiles.xml"
 #: The variable Fast DDS 2.x reads its default profile file from.
 FASTDDS_PROFILES_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
+#: One BLAS (and OpenMP) thread, unless the user's environment says otherwise: the solves are
+#: small (threads only contend), and results then do not depend on the thread count, so the
+#: loop, the graph and replays agree to the last bit.
+BLAS_THREADS: dict[str, str] = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 DISCOVERY_RANGES: tuple[str, ...] = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 # RTPS well-known ports (DDSI-RTPS 2.x, 9.6.1.1): port base PB=7400 and domain gain DG=250.

@@ -16,6 +16,7 @@ from gra_contract.lockstep import CLOCK_MODES
 from gra_contract.scenario import CONTROLLERS
 from gra_contract.topics import INJECTABLE_KINDS, SURFACES
 from gra_contract.version import software_version
+from gra_ros.env import BLAS_THREADS
 
 
 class CliError(Exception):
@@ -364,10 +365,8 @@ def _add_fault_parser(sub: Any) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    # One BLAS thread: the solves are small (threads only contend), and results then do not
-    # depend on the thread count, so the loop, the graph and replays agree to the last bit.
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    for name, value in BLAS_THREADS.items():  # gra_ros.env.BLAS_THREADS says why
+        os.environ.setdefault(name, value)
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func

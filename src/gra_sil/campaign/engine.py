@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from gra_analysis.progress import Progress
+from gra_ros.env import BLAS_THREADS
 from gra_sil.campaign.results import ResultsError, ResultStore
 from gra_sil.campaign.spec import Campaign
 from gra_sil.campaign.task import TaskOptions, execute
@@ -237,8 +238,8 @@ def local_cluster(n: int) -> Any:
     import dask
     from distributed import LocalCluster
 
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    for name, value in BLAS_THREADS.items():
+        os.environ.setdefault(name, value)
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         with dask.config.set(WORKER_CONFIG):
