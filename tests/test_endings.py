@@ -7,7 +7,8 @@ to the end, the exit status and the one-line message naming the node and the cau
 process of the run left, and no Fast DDS file of the run left in ``/dev/shm``.
 
 A node is made to raise or hang inside a step by a ``sitecustomize`` module put on its
-``PYTHONPATH`` (no hook in the nodes' code): it wraps ``StepSync.offer`` in the one node named.
+``PYTHONPATH`` (no hook in the nodes' code): it wraps ``StepSync.offer``, and the wrapper acts
+in the one node named (the fork server, which runs it too, passes it on to every node).
 """
 
 from __future__ import annotations
@@ -40,14 +41,17 @@ LONG_RUN = ("normal", "--duration", "20", "--speed", "1")
 
 _INJECT = '''
 import os, sys, time
-if os.environ.get("GRA_TEST_NODE") in sys.orig_argv:
+if os.environ.get("GRA_TEST_NODE"):
     import gra_contract.lockstep as _lockstep
 
     _mode, _step = os.environ["GRA_TEST_FAULT"].split(":")
     _offer = _lockstep.StepSync.offer
 
+    def _named():  # python -m <node>, or a node forked from the bringup's fork server
+        return os.environ["GRA_TEST_NODE"] in (*sys.orig_argv, sys.argv[0])
+
     def offer(self, name, row):
-        if row[0] >= int(_step):
+        if row[0] >= int(_step) and _named():
             with open(os.environ["GRA_TEST_MARK"], "w") as fh:
                 fh.write(repr(time.time()))
             if _mode == "raise":

@@ -157,7 +157,9 @@ class ShmWatch(threading.Thread):
             maps = Path(f"/proc/{pid}/maps").read_text(errors="replace").splitlines()
         except OSError:
             return
-        node = next((a.decode() for a in cmdline if a.endswith(b".node")), None)
+        # A node forked from the bringup's fork server shows its command as one title.
+        words = [w for a in cmdline for w in a.split(b" ")]
+        node = next((w.decode() for w in words if w.endswith(b".node")), None)
         if node is None or not any("libfastrtps" in line for line in maps):
             return
         self.seen[node] += 1

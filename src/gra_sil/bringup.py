@@ -40,6 +40,7 @@ from gra_design.bundle import write_models
 from gra_faults.runtime import FaultRuntime
 from gra_ros.client import RosClient, ros_client
 from gra_ros.env import (
+    BLAS_THREADS,
     DomainError,
     DomainLease,
     claim_domain_id,
@@ -57,6 +58,7 @@ from gra_ros.realtime import (
 )
 from gra_sil.external import check_external
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
+from gra_sil.processes import fork_server
 from gra_sil.supervisor import (
     CONTAINER,
     EXIT_GRACE_S,
@@ -183,7 +185,8 @@ def run_graph(opts: RunOptions) -> RunReport:
         explicit = opts.domain_id is not None or _explicit_env_domain()
         probe = explicit and domain_has_participants(domain)
         # The nodes' priority: its DDS threads, started in here, inherit it.
-        with fifo_thread(priority), \
+        # The fork server first: it imports the nodes' modules while the bringup starts.
+        with fork_server(plan.env, MODULES.values()), fifo_thread(priority), \
                 ros_client(domain, "gra_bringup") as ros:
             if probe:
                 _refuse_live_graph(ros, domain)
@@ -360,10 +363,8 @@ def _refuse_live_graph(ros: RosClient, domain: int) -> None:
 def child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str]:
     """The environment of every process of the run (``gra-sil node`` may widen discovery)."""
     env = isolated_env(domain, discovery_range=discovery_range)
-    # Small dense solves: BLAS threads only contend on a few cores, and one thread keeps every
-    # process's floating-point results identical to the monolithic loop's.
-    env.setdefault("OPENBLAS_NUM_THREADS", "1")
-    env.setdefault("OMP_NUM_THREADS", "1")
+    for name, value in BLAS_THREADS.items():  # gra_ros.env.BLAS_THREADS says why
+        env.setdefault(name, value)
     return env
 
 

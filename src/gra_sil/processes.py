@@ -7,13 +7,15 @@ and the live view for the processes they start.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import re
 import signal
 import subprocess
+import sys
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 from gra_ros.realtime import normal_scheduling
@@ -24,18 +26,30 @@ _EXCEPTION_LINE = re.compile(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt|Exit)\
 
 
 class NodeProcess:
-    """One node's process, its output going to ``log_path``; it dies with the bringup."""
+    """One node's process, its output going to ``log_path``; it dies with the bringup.
+
+    With ``fork``, inside :func:`fork_server` and with its environment, a command
+    ``[sys.executable, "-m", module, ...]`` is run by a process forked from the fork server
+    (which has the nodes' modules imported already) instead of a new interpreter: the same
+    module, arguments, environment, log, session and parent-death signal, without each
+    node's 0.4-0.5 s of imports.  Otherwise the command is started as it is.
+    """
 
     def __init__(self, name: str, cmd: list[str], env: Mapping[str, str],
-                 log_path: Path) -> None:
+                 log_path: Path, fork: bool = False) -> None:
         self.name = name
         self.log_path = log_path
         self._log = log_path.open("wb")
-        self.popen = subprocess.Popen(
-            cmd, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, start_new_session=True,
-            preexec_fn=functools.partial(child_setup, os.getpid()),
-        )
+        module = _forkable_module(cmd, env) if fork else None
+        if module is not None:
+            self.popen: subprocess.Popen | ForkedProcess = ForkedProcess(
+                module, cmd[3:], log_path)
+        else:
+            self.popen = subprocess.Popen(
+                cmd, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL, start_new_session=True,
+                preexec_fn=functools.partial(child_setup, os.getpid()),
+            )
 
     def poll(self) -> int | None:
         return self.popen.poll()
@@ -94,3 +108,150 @@ def child_setup(parent: int) -> None:
         pass
     if os.getppid() != parent:
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _forkable_module(cmd: list[str], env: Mapping[str, str]) -> str | None:
+    """The module of ``python -m module ...`` run by this interpreter, if the fork server
+    runs with exactly ``env`` (:func:`fork_server`)."""
+    if len(cmd) < 3 or cmd[0] != sys.executable or cmd[1] != "-m" or _server_env != env:
+        return None
+    return cmd[2]
+
+
+def _forked_main(module: str, args: list[str], log_path: str) -> None:
+    """In the forked child: what ``NodeProcess`` gives an executed command, then the module's
+    ``main()`` and exit, as its ``if __name__ == "__main__"`` block does (every node module
+    of the bringup has that form)."""
+    import ctypes
+    import importlib
+    import shlex
+
+    import setproctitle
+
+    from gra_ros.node import exit_now
+
+    log = os.open(log_path, os.O_WRONLY | os.O_APPEND)
+    null = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(null, 0)
+    os.dup2(log, 1)
+    os.dup2(log, 2)
+    os.close(log)
+    os.close(null)
+    os.setsid()
+    _drop_server_fds()
+    child_setup(os.getppid())
+    # What ps and top show: the node's command, not the fork server's; within the room of
+    # the server's command line, so that /proc/<pid>/environ stays the run's environment.
+    os.environ["SPT_NOENV"] = "1"
+    setproctitle.setproctitle(shlex.join([sys.executable, "-m", module, *args]))
+    del os.environ["SPT_NOENV"]
+    try:
+        ctypes.CDLL("libc.so.6").prctl(15, module.encode()[:15])  # PR_SET_NAME: top, ps -o comm
+    except OSError:
+        pass
+    sys.argv = [module, *args]
+    exit_now(importlib.import_module(module).main())
+
+
+def _drop_server_fds() -> None:
+    """Close what multiprocessing hands a forked child to keep its fork server and resource
+    tracker alive for as long as the child lives: the bringup's death must end the server,
+    and through it (the parent-death signal) the node, as it ends a node it started itself."""
+    from multiprocessing import forkserver, resource_tracker
+
+    for owner, attr in ((forkserver._forkserver, "_forkserver_alive_fd"),
+                        (resource_tracker._resource_tracker, "_fd")):
+        fd = getattr(owner, attr, None)
+        if fd is not None:
+            os.close(fd)
+            setattr(owner, attr, None)
+
+
+class ForkedProcess:
+    """The part of :class:`subprocess.Popen` the bringup uses, for a process forked from the
+    fork server (:func:`fork_server`)."""
+
+    def __init__(self, module: str, args: list[str], log_path: Path) -> None:
+        import multiprocessing
+
+        self._process = multiprocessing.get_context("forkserver").Process(
+            target=_forked_main, args=(module, list(args), str(log_path)), name=module,
+            daemon=True)
+        self._process.start()
+        self.pid: int = self._process.pid
+        self.args = [sys.executable, "-m", module, *args]
+
+    @property
+    def returncode(self) -> int | None:
+        return self._process.exitcode
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._process.join(timeout)
+        code = self._process.exitcode
+        if code is None:
+            raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
+        return code
+
+    def send_signal(self, sig: int) -> None:
+        if self._process.exitcode is None:
+            os.kill(self.pid, sig)
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+#: The environment the fork server was started with, while it serves a run.
+_server_env: dict[str, str] | None = None
+
+
+@contextlib.contextmanager
+def fork_server(env: Mapping[str, str], modules: Iterable[str]) -> Iterator[None]:
+    """A fork server for the run's nodes, ``modules`` imported, while the block runs.
+
+    It is started with the run's environment ``env``, so that a node forked from it has the
+    environment a node started with ``env`` has, ``/proc/<pid>/environ`` included.  It
+    starts at once and imports the nodes' modules while the bringup goes on; the first node
+    forked waits for that.  A process that may not have children of its own (a daemonic
+    multiprocessing worker) starts its nodes as commands instead.
+    """
+    global _server_env
+    import multiprocessing
+    import multiprocessing.forkserver as forkserver
+
+    if multiprocessing.current_process().daemon or _server_env is not None:
+        yield
+        return
+    multiprocessing.get_context("forkserver").set_forkserver_preload(
+        ["gra_sil.forkhost", *modules])
+    saved = {name: os.environ.get(name) for name in {*os.environ, *env}}
+    # The server inherits this process's environment at its start, and its signal mask: a
+    # Ctrl-C in the terminal, sent to the bringup's process group, must not reach it before it
+    # has a session of its own (gra_sil.forkhost), nor any node forked from it.
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        _set_environ(env)
+        forkserver.ensure_running()
+    finally:
+        _set_environ(saved)
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+    _server_env = dict(env)
+    try:
+        yield
+    finally:
+        _server_env = None
+        forkserver._forkserver._stop()  # its nodes are stopped by now; it ends at once
+
+
+def _set_environ(values: Mapping[str, str | None]) -> None:
+    """Make ``os.environ`` hold ``values`` (``None``: unset), touching only what differs."""
+    for name in [n for n in os.environ if n not in values or values[n] is None]:
+        del os.environ[name]
+    for name, value in values.items():
+        if value is not None and os.environ.get(name) != value:
+            os.environ[name] = value

@@ -260,7 +260,7 @@ class Supervisor:
         with self.signals.deferred():
             for name, cmd in plan.commands.items():
                 self.procs[name] = NodeProcess(name, cmd, plan.env,
-                                               plan.log_dir / f"{name}.log")
+                                               plan.log_dir / f"{name}.log", fork=True)
             for name in plan.composed:  # watched, signalled and stopped as that one process
                 self.procs[name] = self.procs[CONTAINER]
         # Where to find this run's processes (e.g. to inject faults or stop one by hand).
