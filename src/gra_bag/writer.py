@@ -8,7 +8,10 @@ encoding, per-channel ``offered_qos_profiles`` (rosbag2 YAML, metadata version 9
 with ``serialized_metadata``.  Log and publish times are the simulated time in nanoseconds.
 Chunks are small (64 KiB) and every finished chunk goes straight to the operating system, so a
 process killed with ``kill -9`` loses at most the chunk in progress (and
-:func:`gra_bag.repair.repair_bag` rewrites such a file into a complete one).
+:func:`gra_bag.repair.repair_bag` rewrites such a file into a complete one).  The index of the
+finished chunks, which the summary needs at the close, is kept as compressed record bytes
+(:mod:`gra_bag.chunk_index`), about 75 bytes per chunk, so the writer's memory hardly grows
+with the run.
 
 A full file system does not cost the bag its summary: the writer keeps disk space allocated
 beyond what it has written (``fallocate`` with ``FALLOC_FL_KEEP_SIZE``, so the file's size is
@@ -30,6 +33,7 @@ from pathlib import Path
 
 import yaml
 
+from gra_bag.chunk_index import pack_chunk_indexes
 from gra_bag.errors import BagError
 from gra_bag.mcap_format import MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING
 from gra_bag.msgdefs import message_definition, normalise_type, type_hash
@@ -223,6 +227,9 @@ class BagWriter:
         self._sink = _DirectSink(self.path, overwrite,
                                  lambda written: reserve_bytes(chunk_size, written))
         self._writer = Writer(self._sink, chunk_size=chunk_size, compression=kinds[compression])
+        # The chunk index as compressed bytes, not 1.4 KiB of objects per chunk: the memory
+        # would otherwise grow by 28 MiB in a 1,000 s run (gra_bag.chunk_index).
+        self._chunk_indexes = pack_chunk_indexes(self._writer)
         self._writer.start(profile=PROFILE, library="gra-sil bag writer (mcap python)")
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], _ChannelInfo] = {}
@@ -384,6 +391,11 @@ class BagWriter:
         for info in {id(i): i for i in self._channels.values()}.values():
             out[info.topic] = out.get(info.topic, 0) + info.count
         return out
+
+    @property
+    def chunk_index_bytes(self) -> int | None:
+        """Bytes held for the finished chunks' index (``None``: kept by ``mcap`` itself)."""
+        return None if self._chunk_indexes is None else self._chunk_indexes.retained_bytes
 
     @property
     def message_count(self) -> int:

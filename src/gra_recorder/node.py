@@ -23,6 +23,7 @@ In each case the node first drains what is queued, for at most :data:`DRAIN_MAX_
 from __future__ import annotations
 
 import io
+import resource
 import signal
 import struct
 import sys
@@ -238,13 +239,27 @@ def main(argv: list[str] | None = None) -> int:
         if node is not None:
             _drain(node, executor, expect_notice=not orphan.orphaned())
             node.close(_end_record(node, stop, orphan))
-            print(f"recorder: wrote {node.count} messages", file=sys.stderr, flush=True)
+            # The peak after the close, which builds the summary (benchmarks/bench_flat.py).
+            print(f"recorder: wrote {node.count} messages, peak RSS {_peak_rss_mib():.1f} MiB",
+                  file=sys.stderr, flush=True)
         release(node, executor)
         orphan.clean()
     if node is not None and node.full is not None:
         print(f"error: {node.full}", file=sys.stderr, flush=True)
         return EXIT_DISK_FULL
     return 0
+
+
+def _peak_rss_mib() -> float:
+    """This process's peak resident memory (``VmHWM``, as ``/proc`` samplers see it)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
 
 
 def _end_record(node: RecorderNode, stop: list[int], orphan: OrphanCleanup) -> dict[str, str]:
