@@ -245,7 +245,13 @@ def fork_server(env: Mapping[str, str], modules: Iterable[str]) -> Iterator[None
         yield
     finally:
         _server_env = None
-        forkserver._forkserver._stop()  # its nodes are stopped by now; it ends at once
+        # Its nodes are stopped by now, and it holds nothing to save: a SIGKILL spares the
+        # wait for its interpreter's teardown (rclpy and numpy loaded: some 0.2-0.3 s).
+        pid = forkserver._forkserver._forkserver_pid
+        if pid is not None:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        forkserver._forkserver._stop()
 
 
 def _set_environ(values: Mapping[str, str | None]) -> None:
