@@ -40,8 +40,8 @@ lock's position: while the window straddles the onset they slide); an LOE or a l
 neutral must fit the window down to the noise (a residual check: a solid OFC not yet
 resolved looks like either, with its oscillation left over); an oscillation at the very
 bottom of the band is a trend; liquid and solid are not swapped while the surface is too
-still to tell them apart.  An identified LOE's ``l`` is the information-weighted mean of its
-best-excited windows', so that it does not wander when the surfaces come to rest.
+still to tell them apart.  An identified fault's size is estimated over its whole record
+since its onset, the kind held fixed (:mod:`gra_observer.fault_size`).
 
 Sensor noise reaches ``d_hat`` coloured (the estimator low-passes it); the likelihoods are
 computed as if it were white with the design's standard deviation ``d_std`` and divided by
@@ -62,6 +62,7 @@ from gra_contract.config import load, setting, validate
 from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS, KIND_UNDETERMINED
 from gra_design.linear import DesignError
 from gra_observer.fault_response import FaultResponse
+from gra_observer.fault_size import FaultSizer
 from gra_observer.tone_search import _golden, _lstsq, _ToneEnergy
 
 #: Kind codes as in ``gra_contract.topics.FAULT_KINDS``, plus ``KIND_UNDETERMINED`` (-1): a
@@ -73,7 +74,6 @@ HEALTHY, LIP, LOE, OFC_LIQUID, OFC_SOLID = (
 PER_SURFACE = DIAGNOSIS_PER_SURFACE
 _KINDS = (LOE, LIP, OFC_LIQUID, OFC_SOLID)
 _NPAR = {LOE: 1, LIP: 1, OFC_LIQUID: 3, OFC_SOLID: 3}  # frequency counts as a parameter
-
 
 #: Periodogram peak over the band's median below which no oscillation is looked for.
 _PEAK_RATIO = 8.0
@@ -138,6 +138,8 @@ class DiagnosisParams:
     feed_observer : bool
         Give an identified oscillation to the observer as a known input
         (:meth:`Diagnoser.predicted`), so that its state estimate follows it.
+    record : float
+        Record (s) of an identified LOE's or oscillation's size (:mod:`.fault_size`).
     """
 
     enabled: bool = True
@@ -156,6 +158,7 @@ class DiagnosisParams:
     pe_relative: float = setting(0.5, gt=0.0, le=1.0)
     misfit_max: float = setting(2.2, gt=0.0)
     feed_observer: bool = True
+    record: float = setting(4.0, dim="time", ge=0.0)
 
     def __post_init__(self) -> None:
         validate(self, error=DiagnosisError)
@@ -224,6 +227,7 @@ class Diagnoser:
         self._inputs = np.zeros((nu, nu + 1))
         # ring buffer rows: [t of d, d_hat (nu), filtered u_h responses (nu x nu, [j, i])]
         self._buf = np.zeros((self.W, 1 + nu + nu * nu))
+        self._sizer = FaultSizer(self.response, self.sigma, dt, p, float(self._freqs[1]))
         self.reset()
 
     def reset(self) -> None:
@@ -243,6 +247,8 @@ class Diagnoser:
         self.identified: _Fit | None = None
         self.l_general = 1.0
         self._loe: list[tuple[float, float]] = []  # (a, information) of the LOE's windows
+        self.sized: _Fit | None = None  # the identified fit, sized over its record
+        self._sizer.reset()
         self._row = self._healthy_row()
 
     def step(self, t_prev: float, d_hat: list[float], u_h: list[float],
@@ -269,6 +275,7 @@ class Diagnoser:
         row[1 : 1 + nu] = d_hat
         row[1 : 1 + nu] += out[:, nu]
         row[1 + nu :] = out[:, :nu].ravel()
+        self._sizer.push(row)
         self._count += 1
         if self._count >= self.W and self._count % self.every == 0:
             self._evaluate(t_prev)
@@ -276,7 +283,7 @@ class Diagnoser:
     def predicted(self, t: float) -> list[float] | None:
         """The identified oscillation's deflection error at time ``t`` (rad, per surface), or
         ``None`` when no oscillation is identified (or ``feed_observer`` is off)."""
-        fit = self.identified
+        fit = self.sized
         if (not self.params.feed_observer or fit is None or self.kind not in
                 (OFC_LIQUID, OFC_SOLID) or fit.surface != self.surface):
             return None
@@ -350,15 +357,11 @@ class Diagnoser:
         self._row = self._make_row()
 
     def _loe_l(self, fit: _Fit) -> float:
-        """The identified LOE's ``l_hat``: the information-weighted mean of its windows'
-        estimates, over the windows whose information (``fit.info``: ``1 / var(a)``,
-        discounted by the window's misfit) is at least ``pe_relative`` of the best one's.
-
-        When the surfaces come to rest after the gust, a window's estimate wanders (by several
-        nominal standard deviations), so the report keeps what the well-excited windows said;
-        a window straddling the onset fits badly and its misfit discounts it
-        (persistent-excitation gating of the update: Astrom and Wittenmark, *Adaptive
-        Control*, 2nd ed., 1995, Sec. 2.4).  The latest ``_LOE_KEEP`` are kept."""
+        """The window LOE's ``l_hat`` (reported until its record is long enough, or with
+        ``record`` 0): the mean of its windows' weighted by their information (``fit.info``),
+        over those with at least ``pe_relative`` of the best one's, so that poorly excited
+        windows do not move it (persistent-excitation gating: Astrom and Wittenmark,
+        *Adaptive Control*, 2nd ed., 1995, Sec. 2.4).  The latest ``_LOE_KEEP`` are kept."""
         h = self._loe
         h.append((fit.a, fit.info))
         floor = self.params.pe_relative * max(info for _, info in h)
@@ -377,21 +380,18 @@ class Diagnoser:
                 and {held.kind, fit.kind} == {OFC_LIQUID, OFC_SOLID})
 
     def _adequate(self, fit: _Fit) -> bool:
-        """Whether an LOE or lock fit explains the window down to the noise: its residual
-        variance per sample (noise units, about 1 for the right model) is at most
-        ``misfit_max`` (a chi-square check of the residual, the classical validation of a
-        fitted model: Ljung 1999, Sec. 16.6).  A solid OFC whose oscillation is not yet in
+        """Whether an LOE or lock fit explains the window down to the noise: residual
+        variance per sample (noise units, about 1 if right) at most ``misfit_max`` (a
+        chi-square check of the residual: Ljung 1999, Sec. 16.6).  A solid OFC not yet in
         the bank fits as a lock near 0 (or an LOE near ``l = 0``), an OFC at the bottom of
-        the band as an LOE; the oscillation left in their residual shows them wrong.  An
-        oscillation's fit is not checked: a rate-limited one is clipped, and its residual
-        holds the clipped wave's harmonics; nor is a lock beyond ``_LOCK_CLEAR``, whose step
-        tells it from a dead surface, and whose residual, while the window still straddles
-        its onset, holds the step's healthy part.
+        the band as an LOE; the oscillation left in their residual shows them wrong.  Not
+        checked: an oscillation (a rate-limited one's residual holds the clipped wave's
+        harmonics), a lock beyond ``_LOCK_CLEAR`` (its step tells it from a dead surface;
+        its residual holds the step's healthy part while the window straddles the onset).
 
-        A lock whose position lies between 0 and the healthy deflection's extremes over the
-        window (to ``_LOE_RANGE_MARGIN``), where an LOE would hold the surface, is reported
-        only if the surface moves enough to tell the two apart (``fit.excited`` of a lock,
-        set in :meth:`_fits`): a still surface at ``l u_h`` is either."""
+        A lock between 0 and the healthy deflection's extremes over the window (to
+        ``_LOE_RANGE_MARGIN``), where an LOE would hold the surface, needs the surface to
+        move enough to tell the two (``fit.excited`` of a lock, :meth:`_fits`)."""
         if fit.kind == LIP and not fit.excited:
             return False  # as much an LOE as a lock: _fits
         if fit.kind not in (LOE, LIP) or (fit.kind == LIP and abs(fit.p) > _LOCK_CLEAR):
@@ -585,7 +585,8 @@ class Diagnoser:
         kind = UNDETERMINED if fit is None or fit.surface != self.surface else fit.kind
         vals = [float(kind), self.confidence, 1.0, 0.0, 0.0, 0.0, 0.0, self.t_detect]
         if kind != UNDETERMINED:
-            vals[2] = float(min(max(self.l_general, 0.0), 1.0))
+            self.sized = fit = self._sizer.size(fit, self.l_general)  # LOE: l = 1 + a
+            vals[2] = float(min(max(1.0 + fit.a if kind == LOE else self.l_general, 0.0), 1.))
             if kind == LIP:
                 vals[3] = fit.p
             if kind in (OFC_LIQUID, OFC_SOLID):

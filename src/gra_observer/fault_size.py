@@ -1,0 +1,253 @@
+"""The size of an identified fault from its whole record (:mod:`gra_observer.diagnosis`).
+
+The hypothesis bank decides the kind on a sliding window; once a kind is identified on a
+surface, its size is better estimated with that hypothesis held fixed over *all* the data
+since the fault began (a growing window: recursive least squares with the model structure
+fixed, Ljung, *System Identification*, 2nd ed., 1999, Sec. 11.2): the noise of ``d_hat`` is
+averaged over more samples, and the window's samples from before the onset, which follow
+the healthy model, are left out.
+
+The onset is the maximum-likelihood change time of the identified hypothesis against the
+healthy one (Basseville and Nikiforov, *Detection of Abrupt Changes*, 1993, Sec. 2.2): with
+``g_k`` the log-likelihood gain of sample ``k`` (the fault model's prediction ``m_k`` of the
+whitened ``d_hat`` ``y_k``: ``g_k = |y_k|^2 - |y_k - m_k|^2``), the change time maximises
+``sum_{k' >= k} g_k'``.  The ``d -> d_hat`` map's transient (time constants below 0.25 s,
+:mod:`gra_observer.fault_response`) is skipped after it (``settle``).
+
+On the record from there, with ``y`` the whitened ``d_hat`` and ``p_i`` surface ``i``'s
+filtered ``u_h`` (the regressors of :class:`gra_observer.diagnosis.Diagnoser`):
+
+* LOE: ``a = (y . p_i) / (p_i . p_i)`` (``l = 1 + a``, clipped to [0, 1]);
+* OFC: the frequency maximising the energy explained by ``Re(alpha exp(j w t)) T(f)[:, i]``
+  (the single-tone maximum-likelihood estimate, Rife and Boorstyn, *IEEE Trans. Inf.
+  Theory* 20(5), 1974, with the channels weighted by the known response), refined by golden
+  section around the window's estimate, and ``alpha`` by least squares at it (target ``y``
+  for a liquid OFC, ``y + p_i`` for a solid one, whose ``d`` holds ``-u_h``).
+
+A lock's position is the window's (a mean; its error is far within the target).  Plain
+numpy; the record is a ring buffer of the diagnosis's own rows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from gra_contract.topics import FAULT_KINDS
+from gra_observer.tone_search import _golden
+
+__all__ = ["FaultRecord", "FaultSizer", "change_index"]
+
+_LOE, _OFC_LIQUID, _OFC_SOLID = (FAULT_KINDS[k] for k in ("loe", "ofc_liquid", "ofc_solid"))
+#: Time skipped after an identified fault's estimated onset before its record counts (s):
+#: the d -> d_hat map's transient (its time constants are below 0.25 s; the step response
+#: is within 3 % after 0.15 s).
+SETTLE = 0.15
+#: Shortest record after the onset's transient (s) whose estimate replaces the window's.
+RECORD_MIN = 0.5
+
+
+def change_index(gain: np.ndarray) -> int:
+    """Index ``k`` maximising ``sum(gain[k:])``: the maximum-likelihood change time of a
+    model whose per-sample log-likelihood gain over the old one is ``gain`` (module
+    docstring)."""
+    tail = np.cumsum(gain[::-1])[::-1]
+    return int(np.argmax(tail))
+
+
+class FaultRecord:
+    """Ring buffer of the last ``rows`` diagnosis rows, and the fixed-hypothesis estimates
+    over it (module docstring).
+
+    Parameters
+    ----------
+    response : gra_observer.fault_response.FaultResponse
+        The ``d -> d_hat`` map (its frequency response ``T(f)``).
+    sigma : ndarray, shape (nu,)
+        Noise standard deviation of each ``d_hat`` channel (rad): the whitening.
+    rows : int
+        Length of the record (steps).
+    settle : int
+        Steps skipped after the estimated onset (the map's transient).
+    """
+
+    def __init__(self, response, sigma: np.ndarray, rows: int, settle: int) -> None:
+        if rows < 2 or settle < 0:
+            raise ValueError(f"record: need rows >= 2 and settle >= 0, got {rows} and "
+                             f"{settle}")
+        self.response = response
+        self.sigma = np.asarray(sigma, dtype=float)
+        self.nu = nu = self.sigma.size
+        self.rows = rows
+        self.settle = settle
+        self._buf = np.zeros((rows, 1 + nu + nu * nu))
+        self._count = 0
+
+    def reset(self) -> None:
+        """Empty the record."""
+        self._buf[:] = 0.0
+        self._count = 0
+
+    def push(self, row: np.ndarray) -> None:
+        """Append one diagnosis row (``t``, ``d_hat`` (nu), filtered ``u_h`` (nu x nu))."""
+        self._buf[self._count % self.rows] = row
+        self._count += 1
+
+    def _data(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``t``, ``d_hat / sigma`` and the filtered ``u_h`` over sigma of the record, oldest
+        first (as ``Diagnoser._window``)."""
+        nu, n = self.nu, min(self._count, self.rows)
+        buf = np.roll(self._buf, -(self._count % self.rows), axis=0)[self.rows - n :]
+        ys = buf[:, 1 : 1 + nu] / self.sigma
+        ps = buf[:, 1 + nu :].reshape(-1, nu, nu) / self.sigma[None, :, None]
+        return buf[:, 0], ys, ps
+
+    def _tone(self, t: np.ndarray, target: np.ndarray, i: int,
+              f: float) -> tuple[complex, float]:
+        """Least-squares ``alpha`` of ``target ~ Re(alpha exp(j w t)) c`` with ``c = T(f)[:,
+        i] / sigma``, and the energy it explains."""
+        c = self.response.at(f)[:, i] / self.sigma
+        e = np.exp(2j * math.pi * f * t)
+        x = e[:, None] * c[None, :]
+        R = np.column_stack([x.real.ravel(), -x.imag.ravel()])
+        y = target.ravel()
+        G = R.T @ R
+        b = R.T @ y
+        try:
+            coef = np.linalg.solve(G, b)
+        except np.linalg.LinAlgError:
+            coef = np.linalg.lstsq(R, y, rcond=None)[0]
+        return complex(coef[0], coef[1]), float(b @ coef)
+
+    def loe(self, surface: int, a: float, min_rows: int) -> float | None:
+        """``a = l - 1`` of an LOE on ``surface`` over the record since its onset, or
+        ``None`` when fewer than ``min_rows`` samples follow the onset's transient.
+
+        Parameters
+        ----------
+        surface : int
+        a : float
+            The window's estimate, the hypothesis whose change time is sought.
+        min_rows : int
+        """
+        t, ys, ps = self._data()
+        p = ps[:, :, surface]
+        m = a * p
+        start = change_index(np.sum(m * (2.0 * ys - m), axis=1)) + self.settle
+        if t.size - start < min_rows:
+            return None
+        raa = float(np.sum(p[start:] ** 2))
+        if raa <= 0.0:
+            return None
+        return min(max(float(np.sum(ys[start:] * p[start:])) / raa, -1.0), 0.0)
+
+    def oscillation(self, surface: int, solid: bool, alpha: complex, f: float,
+                    half_width: float, f_band: tuple[float, float], min_rows: int,
+                    f_centre: float | None = None) -> tuple[complex, float] | None:
+        """``(alpha, f)`` of an oscillation on ``surface`` (``d = Re(alpha exp(j 2 pi f
+        t))``, minus ``u_h`` if ``solid``) over the record since its onset, or ``None`` when
+        fewer than ``min_rows`` samples follow the onset's transient.
+
+        Parameters
+        ----------
+        surface : int
+        solid : bool
+        alpha, f : complex, float
+            The hypothesis whose change time is sought (the window's estimate, or better the
+            previous estimate over the record: a frequency off by ``df`` turns the
+            prediction's phase by ``2 pi df`` a second, and the samples far from the window
+            stop counting for it).
+        half_width : float
+            Half-width of the frequency search (Hz; the window's uncertainty), clipped to
+            ``f_band``.
+        f_band : (float, float)
+        min_rows : int
+        f_centre : float, optional
+            Centre of the frequency search (the window's estimate); default ``f``.
+        """
+        t, ys, ps = self._data()
+        i = surface
+        target = ys + ps[:, :, i] if solid else ys
+        c = self.response.at(f)[:, i] / self.sigma
+        tone = (alpha * np.exp(2j * math.pi * f * t))[:, None] * c[None, :]
+        m = tone.real
+        # gain against healthy (y ~ 0): the solid model predicts y = tone - p_i
+        pred = m - ps[:, :, i] if solid else m
+        start = change_index(np.sum(pred * (2.0 * ys - pred), axis=1)) + self.settle
+        if t.size - start < min_rows:
+            return None
+        t, target = t[start:], target[start:]
+        f = f if f_centre is None else f_centre
+        # the record's main lobe is 1 / T wide: scan the window's uncertainty at a quarter
+        # of that, then refine the best point by golden section (unimodal there)
+        step = min(0.25 / max(t[-1] - t[0], 1e-9), half_width)
+        grid = np.arange(max(f - half_width, f_band[0]), min(f + half_width, f_band[1])
+                         + 0.5 * step, step)
+        best = float(grid[int(np.argmax([self._tone(t, target, i, fk)[1] for fk in grid]))])
+        lo, hi = max(best - step, f_band[0]), min(best + step, f_band[1])
+        f_hat = _golden(lambda fs: [-self._tone(t, target, i, fk)[1] for fk in fs],
+                        np.array([lo]), np.array([hi]))[0]
+        alpha_hat, _ = self._tone(t, target, i, f_hat)
+        return alpha_hat, f_hat
+
+
+class FaultSizer:
+    """The identified fault's size over its record (module docstring), for
+    :class:`gra_observer.diagnosis.Diagnoser`; does nothing when ``params.record`` is 0.
+
+    Parameters
+    ----------
+    response : gra_observer.fault_response.FaultResponse
+    sigma : ndarray, shape (nu,)
+        Noise standard deviation of each ``d_hat`` channel (rad).
+    dt : float
+        Step (s).
+    params : gra_observer.diagnosis.DiagnosisParams
+        ``record`` (s), ``f_min``, ``f_max``.
+    f_bin : float
+        The window periodogram's bin (Hz): the half-width of the frequency search around
+        the window's estimate.
+    """
+
+    def __init__(self, response, sigma: np.ndarray, dt: float, params: Any,
+                 f_bin: float) -> None:
+        self._last: Any = None  # the previous sized fit: the onset's hypothesis
+        rows = int(round(params.record / dt))
+        self.record = (FaultRecord(response, sigma, rows, int(round(SETTLE / dt)))
+                       if rows >= 2 else None)
+        self.min_rows = max(int(round(RECORD_MIN / dt)), 1)
+        self.band = (float(params.f_min), float(params.f_max))
+        self.f_bin = float(f_bin)
+
+    def reset(self) -> None:
+        self._last = None
+        if self.record is not None:
+            self.record.reset()
+
+    def push(self, row: np.ndarray) -> None:
+        if self.record is not None:
+            self.record.push(row)
+
+    def size(self, fit: Any, l_window: float) -> Any:
+        """``fit`` (a ``Diagnoser`` fit) with its size re-estimated over the record: an
+        LOE's ``a``, an oscillation's ``alpha`` and ``f``.  Without a record, or with too
+        short a one after the onset, the window's: ``f`` unchanged, an LOE's ``a =
+        l_window - 1`` (the diagnosis's weighted mean of its windows).  An oscillation's
+        onset is sought with the previous estimate over the record when there is one of
+        the same kind and surface (:meth:`FaultRecord.oscillation`)."""
+        rec = self.record
+        if fit.kind == _LOE:
+            a = None if rec is None else rec.loe(fit.surface, fit.a, self.min_rows)
+            return replace(fit, a=l_window - 1.0 if a is None else a)
+        if rec is None or fit.kind not in (_OFC_LIQUID, _OFC_SOLID):
+            return fit
+        last = self._last
+        hyp = last if last is not None and (last.kind, last.surface) == (
+            fit.kind, fit.surface) else fit
+        out = rec.oscillation(fit.surface, fit.kind == _OFC_SOLID, hyp.alpha, hyp.f,
+                              self.f_bin, self.band, self.min_rows, f_centre=fit.f)
+        self._last = None if out is None else replace(fit, alpha=out[0], f=out[1])
+        return fit if out is None else self._last

@@ -1,0 +1,100 @@
+"""The identified fault's size over its record (gra_observer.fault_size), on synthetic data."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from gra_contract.topics import FAULT_KINDS
+from gra_observer.fault_size import FaultRecord, FaultSizer, change_index
+
+DT = 0.005
+NU = 3
+SIGMA = np.array([0.002, 0.004, 0.003])
+
+
+class _Identity:
+    """A ``d -> d_hat`` map that is the identity at every frequency."""
+
+    def at(self, f: float) -> np.ndarray:
+        return np.eye(NU, dtype=complex)
+
+
+@dataclass
+class _Fit:
+    kind: int
+    surface: int
+    a: float = 0.0
+    alpha: complex = 0j
+    f: float = 0.0
+
+
+def _record(d: np.ndarray, ps: np.ndarray, rows: int = 800) -> FaultRecord:
+    rec = FaultRecord(_Identity(), SIGMA, rows, settle=30)
+    for k in range(d.shape[0]):
+        rec.push(np.concatenate([[k * DT], d[k], ps[k].ravel()]))
+    return rec
+
+
+def test_change_index_is_where_the_gain_turns_positive():
+    gain = np.concatenate([np.full(40, -1.0), np.full(60, 1.0)])
+    assert change_index(gain) == 40
+
+
+def test_loe_ignores_the_samples_before_the_onset():
+    rng = np.random.default_rng(0)
+    n, onset, a = 700, 300, -0.4
+    u = np.sin(2 * math.pi * 1.3 * DT * np.arange(n)) * 0.05
+    ps = np.zeros((n, NU, NU))
+    ps[:, 1, 1] = u  # surface 1's filtered u_h on its own channel
+    d = rng.normal(0.0, 1.0, (n, NU)) * SIGMA
+    d[onset:, 1] += a * u[onset:]
+    rec = _record(d, ps)
+    est = rec.loe(1, -0.3, min_rows=100)
+    assert est == pytest.approx(a, abs=0.01)
+    # the whole record, onset included, would be pulled towards 0 by its healthy part
+    whole = float(np.sum(d[:, 1] * u) / np.sum(u * u))
+    assert abs(whole - a) > 0.1
+
+
+def test_oscillation_refines_frequency_and_amplitude_from_the_window_guess():
+    rng = np.random.default_rng(1)
+    n, onset, amp, f, phase = 700, 200, math.radians(0.8), 4.37, 0.6
+    t = DT * np.arange(n)
+    d = rng.normal(0.0, 1.0, (n, NU)) * SIGMA
+    d[onset:, 2] += amp * np.sin(2 * math.pi * f * t[onset:] + phase)
+    rec = _record(d, np.zeros((n, NU, NU)))
+    alpha0 = amp * 0.8 * np.exp(1j * (phase - 0.5 * math.pi))
+    out = rec.oscillation(2, False, alpha0, f * 1.01, 0.2, (0.9, 11.5), min_rows=100)
+    assert out is not None
+    alpha, f_hat = out
+    assert f_hat == pytest.approx(f, rel=0.003)
+    assert abs(alpha) == pytest.approx(amp, rel=0.03)
+
+
+def test_too_short_a_record_after_the_onset_keeps_the_window():
+    n = 200
+    u = np.full(n, 0.05)
+    ps = np.zeros((n, NU, NU))
+    ps[:, 0, 0] = u
+    d = np.zeros((n, NU))
+    d[150:, 0] = -0.5 * u[150:]
+    assert _record(d, ps).loe(0, -0.5, min_rows=100) is None
+
+
+def test_sizer_without_record_returns_the_window_estimate():
+    params = SimpleNamespace(record=0.0, f_min=0.9, f_max=11.5)
+    sizer = FaultSizer(_Identity(), SIGMA, DT, params, 0.2)
+    loe = _Fit(FAULT_KINDS["loe"], 0, a=-0.3)
+    assert sizer.size(loe, 0.65).a == pytest.approx(-0.35)
+    ofc = _Fit(FAULT_KINDS["ofc_liquid"], 1, alpha=0.01j, f=3.0)
+    assert sizer.size(ofc, 1.0) == ofc
+
+
+def test_bad_record_is_refused():
+    with pytest.raises(ValueError, match="rows >= 2"):
+        FaultRecord(_Identity(), SIGMA, 1, 0)
