@@ -109,8 +109,12 @@ def _realised_amplitude(t: np.ndarray, d: np.ndarray, f: float, lo: float, hi: f
     return float(math.hypot(c[1], c[2]))
 
 
-def evaluate_case(case: Case, result: Any, horizon: float = HORIZON) -> dict[str, Any]:
-    """The diagnosis of one run against its truth (JSON-ready)."""
+def evaluate_case(case: Case, result: Any, horizon: float = HORIZON,
+                  max_rate: float = math.radians(80.0)) -> dict[str, Any]:
+    """The diagnosis of one run against its truth (JSON-ready).  An OFC's surface is
+    ``rate_limited`` when its rate reached ``max_rate`` (rad/s, the actuator's limit, to
+    0.5 %) while its amplitude was measured: its motion then no longer follows the
+    commanded amplitude."""
     diag = result.arrays["observer/diagnosis"]
     t = diag[:, 1]
     q = min(int(np.searchsorted(t, case.onset + horizon - 1e-9)), t.size - 1)
@@ -136,6 +140,10 @@ def evaluate_case(case: Case, result: Any, horizon: float = HORIZON) -> dict[str
             fa = truth[:, 2 + 3 * j + 2]
             out["amplitude_realised"] = _realised_amplitude(
                 truth[:, 1], fa, case.frequency, case.onset + 0.5, case.onset + horizon)
+            defl = result.arrays["actuators/deflection"]
+            sel = (defl[:, 1] >= case.onset + 0.5) & (defl[:, 1] < case.onset + horizon)
+            rate = defl[sel, 2 + len(SURFACES) + j]
+            out["rate_limited"] = bool(np.max(np.abs(rate), initial=0.0) >= 0.995 * max_rate)
     # any other (surface, kind) declared at any time after the onset is a mistake
     first = diag[:, 2 + 7 :: _PER]
     out["ever_declared"] = [SURFACES[i] for i in range(len(SURFACES)) if np.any(first[:, i] >= 0)]
@@ -146,15 +154,17 @@ def evaluate_case(case: Case, result: Any, horizon: float = HORIZON) -> dict[str
 def run_study(cases: Sequence[Case], probe: float = 0.0, horizon: float = HORIZON,
               base: Scenario | None = None, progress=None) -> list[dict[str, Any]]:
     """Run every case on the monolithic FTC loop and evaluate it."""
+    from gra_design.actuator import ActuatorParams
     from gra_plant.runtime import plant_models
     from gra_sil.loop import run
 
     base = base if base is not None else load_scenario("normal")
     models = plant_models(base)
+    max_rate = ActuatorParams.from_mapping(base.actuator).max_rate
     out = []
     for n, case in enumerate(cases):
         result = run(case_scenario(base, case, probe), "ftc", models=models)
-        out.append(evaluate_case(case, result, horizon))
+        out.append(evaluate_case(case, result, horizon, max_rate))
         if progress is not None:
             progress(n + 1, len(cases), out[-1])
     return out

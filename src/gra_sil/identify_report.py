@@ -49,6 +49,14 @@ def _meets(r: dict[str, Any], e: dict[str, float]) -> bool:
     return e["amp_err_rel"] <= AMP_TOL and e["freq_err_rel"] <= FREQ_TOL
 
 
+def _meets_realised(r: dict[str, Any], e: dict[str, float]) -> bool:
+    """A rate-limited OFC (its surface at the rate limit, :func:`gra_sil.identify.
+    evaluate_case`) against the amplitude its surface really made: the commanded one no
+    longer shapes the motion, so that it is not identifiable from it."""
+    return (bool(e) and r.get("rate_limited", False) and e["freq_err_rel"] <= FREQ_TOL
+            and e.get("amp_err_rel_realised", math.inf) <= AMP_TOL)
+
+
 def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Counts and statistics of a study (JSON-ready)."""
     confusion: Counter[tuple[str, str]] = Counter()
@@ -69,14 +77,18 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         if r["declared_surface"] == r["surface"] and r["t_detect"] >= 0:
             delays.append(r["t_detect"] - r["onset"])
         e = _errors(r)
-        g = groups.setdefault((r["kind"], r["surface"]), {"n": 0, "met": 0, "errors": []})
+        g = groups.setdefault((r["kind"], r["surface"]),
+                              {"n": 0, "met": 0, "errors": [], "rl": 0, "rl_met": 0})
         g["n"] += 1
         g["met"] += _meets(r, e)
+        g["rl"] += bool(r.get("rate_limited", False))
+        g["rl_met"] += _meets_realised(r, e)
         g["errors"].append(e)
     table = []
     for (kind, surface), g in sorted(groups.items()):
         row = {"kind": kind, "surface": surface, "n": g["n"], "met": g["met"],
-               "identified": sum(bool(e) for e in g["errors"])}
+               "identified": sum(bool(e) for e in g["errors"]), "rate_limited": g["rl"],
+               "rate_limited_met_realised": g["rl_met"]}
         for key in sorted({k for e in g["errors"] for k in e}):
             vals = [e[key] for e in g["errors"] if key in e]
             row[key] = {"median": float(np.median(vals)), "worst": float(np.max(vals))}
@@ -109,13 +121,16 @@ def markdown(summary: dict[str, Any], probe_deg: float) -> str:
     if d:
         lines += [f"Detection delay (onset to declaration, {d['n']} detected): median "
                   f"{d['median']:.2f} s, worst {d['worst']:.2f} s.", ""]
-    lines += ["| kind | surface | n | right kind | meets target | errors (median / worst) |",
-              "|---|---|---|---|---|---|"]
+    lines += ["| kind | surface | n | right kind | meets target | rate-limited (of which "
+              "within target against the realised amplitude) | errors (median / worst) |",
+              "|---|---|---|---|---|---|---|"]
     for row in summary["table"]:
         errs = "; ".join(f"{k} {v['median']:.3g} / {v['worst']:.3g}" for k, v in row.items()
                          if isinstance(v, dict))
+        limited = (f"{row['rate_limited']} ({row['rate_limited_met_realised']})"
+                   if row["kind"].startswith("ofc") else "")
         lines.append(f"| {row['kind']} | {row['surface']} | {row['n']} | {row['identified']} | "
-                     f"{row['met']} | {errs} |")
+                     f"{row['met']} | {limited} | {errs} |")
     labels = ["healthy"] + [f"{s}/{k}" for k in FAULTY_KINDS for s in SURFACES]
     preds = sorted({k.split(" -> ")[1] for k in summary["confusion"]},
                    key=lambda x: (labels.index(x) if x in labels else 99, x))
