@@ -108,18 +108,22 @@ class FaultRecord:
     def _tone(self, t: np.ndarray, target: np.ndarray, i: int,
               f: float) -> tuple[complex, float]:
         """Least-squares ``alpha`` of ``target ~ Re(alpha exp(j w t)) c`` with ``c = T(f)[:,
-        i] / sigma``, and the energy it explains."""
+        i] / sigma``, and the energy it explains.  The regressors ``Re x``, ``-Im x`` of ``x
+        = exp(j w t) c`` enter only through the record's projections on ``exp(j w t)``, as
+        in ``Diagnoser._tone_fits``: ``Re x . Re x = (n |c|^2 + Re(S c.c)) / 2``, ``Im x .
+        Im x = (n |c|^2 - Re(S c.c)) / 2``, ``Re x . Im x = Im(S c.c) / 2`` with ``S = sum
+        exp(2 j w t)``."""
         c = self.response.at(f)[:, i] / self.sigma
         e = np.exp(2j * math.pi * f * t)
-        x = e[:, None] * c[None, :]
-        R = np.column_stack([x.real.ravel(), -x.imag.ravel()])
-        y = target.ravel()
-        G = R.T @ R
-        b = R.T @ y
+        proj = complex(c @ (e @ target))
+        q = complex(e @ e) * complex(c @ c)
+        cc = t.size * float(np.sum(np.abs(c) ** 2))
+        G = 0.5 * np.array([[cc + q.real, -q.imag], [-q.imag, cc - q.real]])
+        b = np.array([proj.real, -proj.imag])
         try:
             coef = np.linalg.solve(G, b)
-        except np.linalg.LinAlgError:
-            coef = np.linalg.lstsq(R, y, rcond=None)[0]
+        except np.linalg.LinAlgError:  # c vanishing: no fit
+            return 0j, 0.0
         return complex(coef[0], coef[1]), float(b @ coef)
 
     def loe(self, surface: int, a: float, min_rows: int) -> float | None:
