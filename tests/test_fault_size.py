@@ -98,3 +98,26 @@ def test_sizer_without_record_returns_the_window_estimate():
 def test_bad_record_is_refused():
     with pytest.raises(ValueError, match="rows >= 2"):
         FaultRecord(_Identity(), SIGMA, 1, 0)
+
+
+def test_sizer_refines_a_close_window_guess_and_keeps_a_far_one():
+    # a window frequency 1 % off is refined over the record; one 3 % off turns the
+    # prediction's phase by half a turn over the record, the change time found with it comes
+    # too late for a record, and the window's estimate is kept rather than a worse one
+    rng = np.random.default_rng(2)
+    n, onset, amp, f, phase = 700, 200, math.radians(0.8), 4.37, 0.6
+    t = DT * np.arange(n)
+    d = rng.normal(0.0, 1.0, (n, NU)) * SIGMA
+    d[onset:, 0] += amp * np.sin(2 * math.pi * f * t[onset:] + phase)
+    params = SimpleNamespace(record=n * DT, f_min=0.9, f_max=11.5)
+    sizer = FaultSizer(_Identity(), SIGMA, DT, params, 0.2)
+    for k in range(n):
+        sizer.push(np.concatenate([[t[k]], d[k], np.zeros(NU * NU)]))
+    alpha = amp * np.exp(1j * (phase - 0.5 * math.pi))
+    far = _Fit(FAULT_KINDS["ofc_liquid"], 0, alpha=alpha, f=f * 1.03)
+    assert sizer.size(far, 1.0) == far
+    close = _Fit(FAULT_KINDS["ofc_liquid"], 0, alpha=alpha, f=f * 1.01)
+    for _ in range(2):  # the second evaluation seeks the onset with the first's estimate
+        sized = sizer.size(close, 1.0)
+        assert sized.f == pytest.approx(f, rel=0.003)
+        assert abs(sized.alpha) == pytest.approx(amp, rel=0.03)
