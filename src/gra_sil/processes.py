@@ -130,6 +130,7 @@ def _forked_main(module: str, args: list[str], log_path: str) -> None:
 
     from gra_ros.node import exit_now
 
+    server = os.getppid()  # before the fds that keep it alive are dropped (child_setup)
     log = os.open(log_path, os.O_WRONLY | os.O_APPEND)
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null, 0)
@@ -139,7 +140,7 @@ def _forked_main(module: str, args: list[str], log_path: str) -> None:
     os.close(null)
     os.setsid()
     _drop_server_fds()
-    child_setup(os.getppid())
+    child_setup(server)
     # What ps and top show: the node's command, not the fork server's; within the room of
     # the server's command line, so that /proc/<pid>/environ stays the run's environment.
     os.environ["SPT_NOENV"] = "1"
