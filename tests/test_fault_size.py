@@ -61,12 +61,23 @@ def test_loe_ignores_the_samples_before_the_onset():
     assert abs(whole - a) > 0.1
 
 
+#: The oscillation of the synthetic records: rows, onset row, amplitude, frequency, phase.
+N_ROWS, ONSET, AMP, FREQ, PHASE = 700, 200, math.radians(0.8), 4.37, 0.6
+
+
+def _noisy_tone(surface: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Times and ``d_hat`` rows: unit noise, and from :data:`ONSET` on the oscillation on
+    ``surface``."""
+    rng = np.random.default_rng(seed)
+    t = DT * np.arange(N_ROWS)
+    d = rng.normal(0.0, 1.0, (N_ROWS, NU)) * SIGMA
+    d[ONSET:, surface] += AMP * np.sin(2 * math.pi * FREQ * t[ONSET:] + PHASE)
+    return t, d
+
+
 def test_oscillation_refines_frequency_and_amplitude_from_the_window_guess():
-    rng = np.random.default_rng(1)
-    n, onset, amp, f, phase = 700, 200, math.radians(0.8), 4.37, 0.6
-    t = DT * np.arange(n)
-    d = rng.normal(0.0, 1.0, (n, NU)) * SIGMA
-    d[onset:, 2] += amp * np.sin(2 * math.pi * f * t[onset:] + phase)
+    n, amp, f, phase = N_ROWS, AMP, FREQ, PHASE
+    _, d = _noisy_tone(2, seed=1)
     rec = _record(d, np.zeros((n, NU, NU)))
     alpha0 = amp * 0.8 * np.exp(1j * (phase - 0.5 * math.pi))
     out = rec.oscillation(2, False, alpha0, f * 1.01, 0.2, (0.9, 11.5), min_rows=100)
@@ -104,11 +115,8 @@ def test_sizer_refines_a_close_window_guess_and_keeps_a_far_one():
     # a window frequency 1 % off is refined over the record; one 3 % off turns the
     # prediction's phase by half a turn over the record, the change time found with it comes
     # too late for a record, and the window's estimate is kept rather than a worse one
-    rng = np.random.default_rng(2)
-    n, onset, amp, f, phase = 700, 200, math.radians(0.8), 4.37, 0.6
-    t = DT * np.arange(n)
-    d = rng.normal(0.0, 1.0, (n, NU)) * SIGMA
-    d[onset:, 0] += amp * np.sin(2 * math.pi * f * t[onset:] + phase)
+    n, amp, f, phase = N_ROWS, AMP, FREQ, PHASE
+    t, d = _noisy_tone(0, seed=2)
     params = SimpleNamespace(record=n * DT, f_min=0.9, f_max=11.5)
     sizer = FaultSizer(_Identity(), SIGMA, DT, params, 0.2)
     for k in range(n):
