@@ -19,12 +19,31 @@ INTERRUPTED = 130
 
 
 def main() -> int:
-    """Run ``gra-sil`` with the process's arguments; a Ctrl-C at any point returns 130."""
+    """Run ``gra-sil`` with the process's arguments; a Ctrl-C at any point returns 130.
+
+    A Ctrl-C while an extension module initialises may come out of the import as that
+    module's ``ImportError`` (numpy: "PyCapsule_Import could not import module ..."), not as
+    a ``KeyboardInterrupt``: once a SIGINT has come, such an error is the interruption too.
+    """
+    import signal
+
+    interrupts: list[int] = []
+
+    def interrupt(signum: int, frame: object) -> None:
+        interrupts.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupt)  # until the command installs its own
     try:
         from gra_sil.cli import main as cli_main
 
         status = cli_main()
     except KeyboardInterrupt:
+        _say_interrupted()
+        return INTERRUPTED
+    except ImportError:
+        if not interrupts:
+            raise
         _say_interrupted()
         return INTERRUPTED
     exit_now(status)
