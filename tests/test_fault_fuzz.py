@@ -20,6 +20,7 @@ import math
 import subprocess
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -41,8 +42,9 @@ from graphrun import GRA_SIL, FaultClient, assert_rows_equal, child_env, run_inf
 
 REQUESTS = 2000
 SCENARIO, CONTROLLER = "normal", "ol"
-#: Simulated seconds and pacing: the run must outlast the requests (2,000 took 12 s here).
-DURATION, SPEED = 20.0, 0.8
+#: Simulated seconds and pacing: the run must outlast the requests (2,000 took 12 s here on a
+#: quiet machine, and 28-35 s on one throttled to a third of its speed: 40 s of run).
+DURATION, SPEED = 20.0, 0.5
 FIELDS = ("surface", "kind", "value", "amplitude", "frequency", "start_time")
 
 
@@ -141,6 +143,7 @@ def _same(a: float, b: float) -> bool:
     return (math.isnan(a) and math.isnan(b)) or a == b
 
 
+@pytest.mark.timeout(300)
 def test_fault_service_refuses_exactly_the_invalid_requests_and_keeps_the_trajectory(
         domain, tmp_path):
     sc = load_scenario(SCENARIO).with_overrides(duration=DURATION)
