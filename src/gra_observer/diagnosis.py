@@ -336,8 +336,10 @@ class Diagnoser:
         k_best = min(mine, key=lambda q: fits[q].score)
         if self._sister(fits[k_best]) and not fits[k_best].excited:
             return  # liquid or solid cannot be told apart here: the window says nothing new
-        # probability of the kind among this surface's hypotheses and healthy
-        conf = float(post[1 + k_best] / (post[0] + sum(post[1 + q] for q in mine)))
+        # probability of the kind among this surface's hypotheses and healthy (0 when all of
+        # them underflow, another surface's hypothesis being far better: no NaN on the topic)
+        mass = float(post[0] + sum(post[1 + q] for q in mine))
+        conf = float(post[1 + k_best]) / mass if mass > 0.0 else 0.0
         self.confidence = conf
         steady = self._steady(fits[k_best])
         if (conf >= p.confidence and ratio > p.detect and steady and self._adequate(
