@@ -42,8 +42,7 @@ class NodeProcess:
         self._log = log_path.open("wb")
         module = _forkable_module(cmd, env) if fork else None
         if module is not None:
-            self.popen: subprocess.Popen | ForkedProcess = ForkedProcess(
-                module, cmd[3:], log_path)
+            self.popen: subprocess.Popen | ForkedProcess = ForkedProcess(cmd, log_path)
         else:
             self.popen = subprocess.Popen(
                 cmd, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
@@ -130,7 +129,7 @@ def _forked_main(module: str, args: list[str], log_path: str) -> None:
 
     from gra_ros.node import exit_now
 
-    server = os.getppid()  # before the fds that keep it alive are dropped (child_setup)
+    server = os.getppid()  # before _drop_server_fds: the server may end once they are gone
     log = os.open(log_path, os.O_WRONLY | os.O_APPEND)
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null, 0)
@@ -172,15 +171,15 @@ class ForkedProcess:
     """The part of :class:`subprocess.Popen` the bringup uses, for a process forked from the
     fork server (:func:`fork_server`)."""
 
-    def __init__(self, module: str, args: list[str], log_path: Path) -> None:
+    def __init__(self, cmd: list[str], log_path: Path) -> None:
         import multiprocessing
 
+        module, args = cmd[2], list(cmd[3:])  # cmd: [sys.executable, "-m", module, *args]
         self._process = multiprocessing.get_context("forkserver").Process(
-            target=_forked_main, args=(module, list(args), str(log_path)), name=module,
-            daemon=True)
+            target=_forked_main, args=(module, args, str(log_path)), name=module, daemon=True)
         self._process.start()
         self.pid: int = self._process.pid
-        self.args = [sys.executable, "-m", module, *args]
+        self.args = list(cmd)
 
     @property
     def returncode(self) -> int | None:
