@@ -233,6 +233,9 @@ def test_realtime_mode_at_200hz_completes_and_reports_overruns(tmp_path):
     n = load_scenario("normal").n_steps
     assert bag.counts["/gra/plant/sensors"] == n
     diag = final_diagnostics(bag)
+    # The plant steps on its clock: every step is counted, held or not (the last deflection may
+    # come after the last step on a loaded machine).
+    assert int(diag["plant"]["step"]) == n, diag["plant"]
     # The count the plant reports is the number of steps it really held: replaying each recorded
     # step with the recorded deflection gives the recorded next state exactly, except there.
     # The last step's hold cannot be seen: the bag has no state after it.

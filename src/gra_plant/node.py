@@ -56,7 +56,7 @@ class PlantNode(GraNode):
         # (step, wall time) of the latest sensors sent, by step modulo the ring's length.
         self._sent: list[tuple[int, float]] = [(-1, 0.0)] * 256
         if self.clock_mode == "realtime":
-            self.time_on_step = False  # the step is the timer's work, timed there
+            self.steps_on_input = False  # the step is the timer's work, timed and counted there
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._timer = self.create_timer(self.scenario.dt, self._on_timer, clock=steady)
             self._timer.cancel()
@@ -131,12 +131,13 @@ class PlantNode(GraNode):
             u = self._held
         self._latest = {k: v for k, v in self._latest.items() if k > rt.k}
         rt.advance_held(u)
+        self.sim_time = rt.time(rt.k - 1)
         if rt.k >= self.scenario.n_steps:
             self._timer.cancel()
-            self.finish()
         else:
             self._publish_outputs()
             self.stats.add(time.perf_counter() - start)
+        self.step_done(rt.k - 1)
 
     def _time_tick(self, now: float) -> None:
         """Record how late this timer tick runs.  A tick later than a whole period means the

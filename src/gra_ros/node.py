@@ -215,9 +215,11 @@ class GraNode(Node):
         #: Simulated time of the latest step computed (stamps diagnostics and events).
         self.sim_time = 0.0
         self.extra_status: dict[str, str] = {}
-        #: Whether ``on_step`` is what the compute statistics time (the plant's realtime steps
-        #: run on its timer instead, which times itself).
-        self.time_on_step = True
+        #: Whether ``on_step`` is the step, timed and counted here.  The plant's realtime steps
+        #: run on its timer instead, which times and counts them itself: a deflection that comes
+        #: after its deadline is not a step (the plant held the previous one), and the last one
+        #: may come after the last step.
+        self.steps_on_input = True
         self._wall_start = time.perf_counter()
         self._last_report = -math.inf
         self.pubs: dict[Topic, rclpy.publisher.Publisher] = {
@@ -316,15 +318,20 @@ class GraNode(Node):
                     if not self.context.ok():  # a signal stopped the run mid-step
                         return
                     raise
-                if self.time_on_step:
+                if self.steps_on_input:
                     self.stats.add(time.perf_counter() - start, budget=self.scenario.dt)
-                self.steps_done += 1
-                if self.steps_done % max(1, int(round(self.scenario.rate))) == 0:
-                    self.publish_diagnostics()
-                if step + 1 >= self.scenario.n_steps:
-                    self.finish()
+                    self.step_done(step)
 
         return callback
+
+    def step_done(self, step: int) -> None:
+        """Count step ``step`` as done: a report every simulated second, and the finish after
+        the last step."""
+        self.steps_done += 1
+        if self.steps_done % max(1, int(round(self.scenario.rate))) == 0:
+            self.publish_diagnostics()
+        if step + 1 >= self.scenario.n_steps:
+            self.finish()
 
     def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
         """Compute and publish step ``step`` from its complete inputs (override)."""
