@@ -42,8 +42,9 @@ from graphrun import GRA_SIL, FaultClient, assert_rows_equal, child_env, run_inf
 
 REQUESTS = 2000
 SCENARIO, CONTROLLER = "normal", "ol"
-#: Simulated seconds and pacing: the run must outlast the requests (2,000 took 12 s here on a
-#: quiet machine, and 28-35 s on one throttled to a third of its speed: 40 s of run).
+#: Simulated seconds and pacing: the run must outlast the requests' round trips.  They are
+#: drawn before the run starts: drawing 2,000 took 16 s on a machine throttled to a third of
+#: its speed, and inside the run it made the requests outlast a 40 s run (CI, 2026-12-22).
 DURATION, SPEED = 20.0, 0.5
 FIELDS = ("surface", "kind", "value", "amplitude", "frequency", "start_time")
 
@@ -94,6 +95,20 @@ def plausible_requests(draw):
 
 
 requests = st.one_of(plausible_requests(), wild_requests())
+
+
+def draw_requests(n: int) -> list[dict]:
+    """``n`` requests drawn by ``hypothesis`` (derandomised: the same list every run)."""
+    drawn: list[dict] = []
+
+    @settings(max_examples=n, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(requests)
+    def draw(req):
+        drawn.append(req)
+
+    draw()
+    return drawn
 
 
 # -- the rules, stated independently of the fault node -------------------------------------------
@@ -150,6 +165,7 @@ def test_fault_service_refuses_exactly_the_invalid_requests_and_keeps_the_trajec
     dt, n_steps = sc.dt, sc.n_steps
     max_deflection = ActuatorParams.from_mapping(sc.actuator).max_deflection
     bag_path = tmp_path / "fuzz.mcap"
+    drawn = draw_requests(REQUESTS)
     proc = subprocess.Popen(
         [*GRA_SIL, "run", SCENARIO, "--controller", CONTROLLER, "--bag", str(bag_path),
          "--domain", str(int(domain)), "--duration", str(DURATION), "--speed", str(SPEED),
@@ -160,24 +176,19 @@ def test_fault_service_refuses_exactly_the_invalid_requests_and_keeps_the_trajec
     try:
         run_info(bag_path)
         client = FaultClient(domain)
-        now = {"t": client.status().sim_time}
-        while now["t"] <= 0.2:
+        now = client.status().sim_time
+        while now <= 0.2:
             assert proc.poll() is None, "run ended early"
-            now["t"] = client.status().sim_time
+            now = client.status().sim_time
 
-        @settings(max_examples=REQUESTS, deadline=None, database=None, derandomize=True,
-                  suppress_health_check=list(HealthCheck))
-        @given(requests)
-        def send(req):
+        for req in drawn:
             if len(sent) % 100 == 0:
-                now["t"] = client.status().sim_time
-                assert now["t"] < DURATION - 1.0, f"the run ends before request {len(sent)}"
+                now = client.status().sim_time
+                assert now < DURATION - 1.0, f"the run ends before request {len(sent)}"
             how, x = req.pop("start")
-            req["start_time"] = {"next": 0.0, "rel": now["t"] + x, "abs": x}[how]
+            req["start_time"] = {"next": 0.0, "rel": now + x, "abs": x}[how]
             sent.append(req)
             answers.append(client.inject(**req))
-
-        send()
         client.close()
         out, err = proc.communicate(timeout=120)
     finally:
