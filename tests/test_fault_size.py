@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gra_contract.topics import FAULT_KINDS
-from gra_observer.fault_size import FaultRecord, FaultSizer, change_index
+from gra_observer.fault_size import FaultRecord, FaultSizer, change_index, whitening
 
 DT = 0.005
 NU = 3
@@ -33,8 +33,9 @@ class _Fit:
     f: float = 0.0
 
 
-def _record(d: np.ndarray, ps: np.ndarray, rows: int = 800) -> FaultRecord:
-    rec = FaultRecord(_Identity(), SIGMA, rows, settle=30)
+def _record(d: np.ndarray, ps: np.ndarray, rows: int = 800,
+            noise: np.ndarray = SIGMA) -> FaultRecord:
+    rec = FaultRecord(_Identity(), noise, rows, settle=30)
     for k in range(d.shape[0]):
         rec.push(np.concatenate([[k * DT], d[k], ps[k].ravel()]))
     return rec
@@ -85,6 +86,43 @@ def test_oscillation_refines_frequency_and_amplitude_from_the_window_guess():
     alpha, f_hat = out
     assert f_hat == pytest.approx(f, rel=0.003)
     assert abs(alpha) == pytest.approx(amp, rel=0.03)
+
+
+def test_whitening_turns_the_noise_covariance_into_the_identity():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(NU, NU))
+    cov = a @ a.T * 1e-5
+    w = whitening(cov)
+    assert np.allclose(w @ cov @ w.T, np.eye(NU), atol=1e-9)
+    assert np.allclose(whitening(SIGMA), np.diag(1.0 / SIGMA))
+
+
+@pytest.mark.parametrize("noise, needle", [
+    (np.zeros((2, 3)), "shape"), (np.array([0.1, np.nan]), "finite"),
+    (np.array([[1.0, 2.0], [2.0, 1.0]]), "not a covariance")])
+def test_whitening_names_what_is_wrong_with_the_noise(noise, needle):
+    with pytest.raises(ValueError, match=needle):
+        whitening(noise)
+
+
+def test_correlated_noise_is_weighted_by_its_covariance():
+    """Channels 0 and 1 with noise correlated at -0.9, as roa's and ria's ``d_hat``: the
+    amplitude on channel 1 from the covariance's weighting is nearly twice as close as from
+    each channel's deviation (24 seeds)."""
+    cov = np.diag(SIGMA) @ np.array([[1.0, -0.9, 0.0], [-0.9, 1.0, 0.0], [0.0, 0.0, 1.0]]) \
+        @ np.diag(SIGMA)
+    lower = np.linalg.cholesky(cov)
+    t = DT * np.arange(N_ROWS)
+    errors = {"deviations": [], "covariance": []}
+    for seed in range(24):
+        d = np.random.default_rng(seed).normal(size=(N_ROWS, NU)) @ lower.T
+        d[ONSET:, 1] += AMP * np.sin(2 * math.pi * FREQ * t[ONSET:] + PHASE)
+        alpha0 = AMP * np.exp(1j * (PHASE - 0.5 * math.pi))
+        for how, noise in (("deviations", SIGMA), ("covariance", cov)):
+            out = _record(d, np.zeros((N_ROWS, NU, NU)), noise=noise).oscillation(
+                1, False, alpha0, FREQ, 0.2, (0.9, 11.5), min_rows=100)
+            errors[how].append(abs(abs(out[0]) - AMP))
+    assert np.median(errors["covariance"]) < 0.7 * np.median(errors["deviations"]), errors
 
 
 def test_too_short_a_record_after_the_onset_keeps_the_window():

@@ -232,7 +232,7 @@ class Diagnoser:
         # ring buffer rows: [t of d, d_hat (nu), filtered u_h responses (nu x nu, [j, i])]
         self._buf = np.zeros((self.W, 1 + nu + nu * nu))
         self._buf_ps = self._buf[:, 1 + nu :].reshape(self.W, nu, nu)  # a view
-        self._sizer = FaultSizer(self.response, self.sigma, dt, p, float(self._freqs[1]))
+        self._sizer = FaultSizer(self.response, designed.d_cov, dt, p, float(self._freqs[1]))
         self.reset()
 
     def reset(self) -> None:

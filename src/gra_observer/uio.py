@@ -143,8 +143,8 @@ class ObserverDesign:
         Gust-free output combinations and the gust reconstruction ``D_g^+``.
     Gamma_d : ndarray
         Gain of the Eq. 21 form ``d_hat[k] = d_hat[k-1] + Gamma_d e_y[k]``.
-    d_std : ndarray, shape (3,)
-        Standard deviation of ``d_hat`` due to sensor noise alone (rad).
+    d_cov : ndarray, shape (3, 3)
+        Covariance of ``d_hat`` due to sensor noise alone (rad^2; ``d_std``: its deviations).
     report : dict
         Eigenvalues, margins, matching and decoupling residuals, rank checks, condition
         numbers, noise levels of the fault estimates.
@@ -157,8 +157,12 @@ class ObserverDesign:
     T: np.ndarray
     Dp: np.ndarray
     Gamma_d: np.ndarray
-    d_std: np.ndarray
+    d_cov: np.ndarray
     report: dict[str, Any]
+
+    @property
+    def d_std(self) -> np.ndarray:
+        return np.sqrt(np.clip(np.diag(self.d_cov), 0.0, None))
 
 
 class _GustSplit(NamedTuple):
@@ -227,10 +231,9 @@ def _design_observer(dm: DesignModel, dt: float, prm: ObserverParams) -> Observe
     sv = _fault_visibility(eq7.JB[: dm.n_x])
     # d_hat from the a-posteriori error: nu = (I - C_t M_x)^-1 e_y (a-priori innovation).
     Gamma_d = M_d @ np.linalg.inv(np.eye(C_t.shape[0]) - C_t @ M_x)
-    eig_E, d_std = _fault_error(dm, sd, split, eq7, M_x, M_d, C_t)
+    eig_E, d_cov = _fault_error(dm, sd, split, eq7, M_x, M_d, C_t)
     report = {
-        "dt": dt,
-        "gust_decoupling": "output" if split.use_output else "none",
+        "dt": dt, "gust_decoupling": "output" if split.use_output else "none",
         "measured": list(dm.measured),
         **_spectra(eq7.F[: dm.n_x, : dm.n_x], eq7.F, eig_E, split, prm, dt),
         "matching": match,
@@ -239,10 +242,10 @@ def _design_observer(dm: DesignModel, dt: float, prm: ObserverParams) -> Observe
         "JoBf_singular_values": sv,
         "JoBf_condition": float(sv.max() / sv.min()),
         "kalman_innovation_condition": innov_cond,
-        "d_hat_noise_std_rad": d_std,
+        "d_hat_noise_std_rad": np.sqrt(np.clip(np.diag(d_cov), 0.0, None)),
     }
     return ObserverDesign(dm=dm, dt=dt, params=prm, matrices=eq7, T=split.T, Dp=split.Dp,
-                          Gamma_d=Gamma_d, d_std=d_std, report=report)
+                          Gamma_d=Gamma_d, d_cov=d_cov, report=report)
 
 
 def _gust_split(dm: DesignModel, sd: SampledDesign, prm: ObserverParams) -> _GustSplit:
@@ -352,14 +355,13 @@ def _fault_error(dm: DesignModel, sd: SampledDesign, split: _GustSplit, m: Obser
                  M_x: np.ndarray, M_d: np.ndarray,
                  C_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of the coupled state / deflection-error dynamics (posterior form, Eqs. 13
-    and 21) with ``e = [x - x_hat; d - d_hat]``, and the noise they pass to ``d_hat``."""
+    and 21) with ``e = [x - x_hat; d - d_hat]``, and the covariance they give ``d_hat``."""
     n, nu = dm.n_x, dm.n_u
     Fx, JBx = m.F[:n, :n], m.JB[:n]
     E = np.block([[Fx, JBx], [-M_d @ C_t @ split.A_t, np.eye(nu) - M_d @ C_t @ sd.Bd]])
     Bv = -np.vstack([M_x, M_d]) @ split.T
     Sig = dlyap(E.T, Bv @ split.R @ Bv.T)  # covariance: E Sig E' + Bv R Bv'
-    d_std = np.sqrt(np.clip(np.diag(Sig)[n:], 0.0, None))
-    return np.linalg.eigvals(E), d_std
+    return np.linalg.eigvals(E), Sig[n:, n:]
 
 
 def _spectra(Fx: np.ndarray, F: np.ndarray, eig_E: np.ndarray, split: _GustSplit,
