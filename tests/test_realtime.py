@@ -169,6 +169,32 @@ def test_yield_to_graph_sets_the_process_and_its_session_group_nice():
         assert group.split()[-1] == "12", group
 
 
+_REJOIN = """
+import json, os, threading
+from gra_ros.realtime import rejoin_graph_when, yield_to_graph
+os.setsid()
+yield_to_graph(15)
+over = threading.Event()
+thread = rejoin_graph_when(over)
+before = os.nice(0)
+over.set()
+thread.join(10)
+group = open("/proc/self/autogroup").read() if os.path.exists("/proc/self/autogroup") else ""
+print(json.dumps([before, os.nice(0), group, os.geteuid()]))
+"""
+
+
+def test_rejoin_graph_when_restores_the_group_and_where_permitted_the_thread():
+    out = subprocess.run([sys.executable, "-c", _REJOIN], capture_output=True, text=True,
+                         check=True, timeout=60)
+    before, after, group, euid = json.loads(out.stdout)
+    assert before == 15
+    if group:
+        assert group.split()[-1] == "0", group
+    if euid == 0:  # lowering a thread's nice needs privilege
+        assert after == 0
+
+
 @pytest.mark.parametrize("nice", [-1, 20])
 def test_yield_to_graph_refuses_a_level_outside_0_to_19(nice):
     from gra_ros.realtime import yield_to_graph

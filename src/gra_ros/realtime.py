@@ -28,8 +28,11 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import errno
 import gc
 import os
+import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -175,11 +178,46 @@ def yield_to_graph(nice: int) -> None:
     if not 0 <= nice <= 19:
         raise ValueError(f"nice: must be 0-19, got {nice}")
     os.nice(max(0, nice - os.nice(0)))
-    try:
-        with open("/proc/self/autogroup", "w") as fh:
-            fh.write(str(nice))
-    except OSError:  # no autogroup scheduling here (or not Linux): nice is what counts
-        pass
+    _set_group_nice(nice)
+
+
+def _set_group_nice(nice: int) -> None:
+    # The kernel refuses a group's change within 0.1 s of the previous one (EAGAIN) unless
+    # privileged; lowering a group's nice to 0 or more needs no privilege.
+    for _ in range(20):
+        try:
+            with open("/proc/self/autogroup", "w") as fh:
+                fh.write(str(nice))
+            return
+        except OSError as exc:  # no autogroup scheduling here (or not Linux): nice counts
+            if exc.errno != errno.EAGAIN:
+                return
+            time.sleep(0.1)
+
+
+def rejoin_graph_when(event, nice: int = 0) -> threading.Thread:
+    """Undo :func:`yield_to_graph` once ``event`` is set (a ``threading`` or
+    ``multiprocessing`` event), from a daemon thread of the calling process: its session's
+    group back to ``nice``, and the calling thread too where the OS permits (lowering a
+    thread's nice needs privilege; the group's does not, and with autogroup scheduling the
+    group is what counts against other sessions).
+
+    For a helper that must yield while a graph runs and not after: a figure worker at nice 19
+    behind any other load of a shared machine drew one case's figures in 68 s.
+    """
+    tid = threading.get_native_id()
+
+    def wait() -> None:
+        event.wait()
+        _set_group_nice(nice)
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except OSError:  # not privileged: the group's level is what was restored
+            pass
+
+    thread = threading.Thread(target=wait, name="rejoin-graph", daemon=True)
+    thread.start()
+    return thread
 
 
 def apply_realtime(settings: RealtimeSettings) -> list[str]:

@@ -9,6 +9,7 @@ the remaining runs; then the replay analysis writes the metric tables and the re
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import subprocess
 import sys
@@ -20,7 +21,7 @@ from pathlib import Path
 from gra_analysis.progress import Progress
 from gra_contract.scenario import CONTROLLERS, ScenarioError, resolve_scenario_path
 from gra_ros.env import pick_domain_id
-from gra_ros.realtime import yield_to_graph
+from gra_ros.realtime import rejoin_graph_when, yield_to_graph
 
 CASES: tuple[str, ...] = ("normal", "loe", "lip", "ofc", "midflight")
 
@@ -103,10 +104,13 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
     return list(bag_of.values())
 
 
-def _lower_priority() -> None:
-    """Make the drawing worker yield to the graph runs: a session of its own, at nice 19."""
+def _lower_priority(runs_over) -> None:
+    """Make the drawing worker yield to the graph runs: a session of its own, at nice 19,
+    back to normal once ``runs_over`` is set (what is left to draw is then all that is left
+    to do)."""
     os.setsid()
     yield_to_graph(19)
+    rejoin_graph_when(runs_over)
 
 
 def reproduce(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTROLLERS,
@@ -126,11 +130,14 @@ def reproduce(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CON
     start = time.monotonic()
     pending: list[Future] = []
     # One low-priority worker: the graph runs keep the cores, drawing takes what they leave.
-    with ProcessPoolExecutor(max_workers=1, initializer=_lower_priority) as pool:
+    runs_over = multiprocessing.Event()
+    with ProcessPoolExecutor(max_workers=1, initializer=_lower_priority,
+                             initargs=(runs_over,)) as pool:
         bags = run_all(cases, controllers, jobs=jobs, bag_dir=bag_dir,
                        case_done=lambda _case, paths: pending.append(
                            pool.submit(draw_figures, paths, out_dir)))
         runs_done = time.monotonic()
+        runs_over.set()
         drawn: dict = {}
         for fut in pending:
             try:
