@@ -26,7 +26,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, MutableMapping
 from pathlib import Path
 
 DOMAIN_ID_MIN = 1
@@ -43,6 +43,13 @@ FASTDDS_PROFILES_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
 #: small (threads only contend), and results then do not depend on the thread count, so the
 #: loop, the graph and replays agree to the last bit.
 BLAS_THREADS: dict[str, str] = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+
+
+def default_blas_threads(env: MutableMapping[str, str]) -> None:
+    """Set :data:`BLAS_THREADS` in ``env`` (``os.environ`` or a child's environment) where it
+    does not set them already; before numpy is imported, for ``os.environ``."""
+    for name, value in BLAS_THREADS.items():
+        env.setdefault(name, value)
 DISCOVERY_RANGES: tuple[str, ...] = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 # RTPS well-known ports (DDSI-RTPS 2.x, 9.6.1.1): port base PB=7400 and domain gain DG=250.

@@ -40,10 +40,10 @@ from gra_design.bundle import write_models
 from gra_faults.runtime import FaultRuntime
 from gra_ros.client import RosClient, ros_client
 from gra_ros.env import (
-    BLAS_THREADS,
     DomainError,
     DomainLease,
     claim_domain_id,
+    default_blas_threads,
     domain_has_participants,
     isolated_env,
     pick_domain_id,
@@ -363,8 +363,7 @@ def _refuse_live_graph(ros: RosClient, domain: int) -> None:
 def child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str]:
     """The environment of every process of the run (``gra-sil node`` may widen discovery)."""
     env = isolated_env(domain, discovery_range=discovery_range)
-    for name, value in BLAS_THREADS.items():  # gra_ros.env.BLAS_THREADS says why
-        env.setdefault(name, value)
+    default_blas_threads(env)  # gra_ros.env.BLAS_THREADS says why
     return env
 
 

@@ -16,7 +16,7 @@ from gra_contract.lockstep import CLOCK_MODES
 from gra_contract.scenario import CONTROLLERS
 from gra_contract.topics import INJECTABLE_KINDS, SURFACES
 from gra_contract.version import software_version
-from gra_ros.env import BLAS_THREADS
+from gra_ros.env import default_blas_threads
 
 
 class CliError(Exception):
@@ -365,8 +365,7 @@ def _add_fault_parser(sub: Any) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    for name, value in BLAS_THREADS.items():  # gra_ros.env.BLAS_THREADS says why
-        os.environ.setdefault(name, value)
+    default_blas_threads(os.environ)  # gra_ros.env.BLAS_THREADS says why
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func

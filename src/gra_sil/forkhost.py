@@ -25,9 +25,8 @@ signal.signal(signal.SIGINT, signal.SIG_IGN)
 signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 signal.signal(signal.SIGINT, signal.default_int_handler)
 
-from gra_ros.env import BLAS_THREADS  # noqa: E402
+from gra_ros.env import default_blas_threads  # noqa: E402
 
-for _name, _value in BLAS_THREADS.items():
-    os.environ.setdefault(_name, _value)
+default_blas_threads(os.environ)
 
 import setproctitle  # noqa: E402, F401  (every forked node sets its title with it)

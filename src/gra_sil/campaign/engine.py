@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from gra_analysis.progress import Progress
-from gra_ros.env import BLAS_THREADS
+from gra_ros.env import default_blas_threads
 from gra_sil.campaign.results import ResultsError, ResultStore
 from gra_sil.campaign.spec import Campaign
 from gra_sil.campaign.task import TaskOptions, execute
@@ -238,8 +238,7 @@ def local_cluster(n: int) -> Any:
     import dask
     from distributed import LocalCluster
 
-    for name, value in BLAS_THREADS.items():
-        os.environ.setdefault(name, value)
+    default_blas_threads(os.environ)
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         with dask.config.set(WORKER_CONFIG):
