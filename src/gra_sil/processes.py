@@ -99,14 +99,19 @@ def child_setup(parent: int) -> None:
     If the bringup died before this ran (the signal would never come), stop at once.
     """
     normal_scheduling()
+    _prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _prctl(option: int, arg: int | bytes) -> None:
+    """``prctl(option, arg)`` (Linux); nothing where libc has no such call."""
     try:
         import ctypes
 
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        ctypes.CDLL("libc.so.6").prctl(option, arg)
     except OSError:
         pass
-    if os.getppid() != parent:
-        os.kill(os.getpid(), signal.SIGTERM)
 
 
 def _forkable_module(cmd: list[str], env: Mapping[str, str]) -> str | None:
@@ -121,7 +126,6 @@ def _forked_main(module: str, args: list[str], log_path: str) -> None:
     """In the forked child: what ``NodeProcess`` gives an executed command, then the module's
     ``main()`` and exit, as its ``if __name__ == "__main__"`` block does (every node module
     of the bringup has that form)."""
-    import ctypes
     import importlib
     import shlex
 
@@ -145,10 +149,7 @@ def _forked_main(module: str, args: list[str], log_path: str) -> None:
     os.environ["SPT_NOENV"] = "1"
     setproctitle.setproctitle(shlex.join([sys.executable, "-m", module, *args]))
     del os.environ["SPT_NOENV"]
-    try:
-        ctypes.CDLL("libc.so.6").prctl(15, module.encode()[:15])  # PR_SET_NAME: top, ps -o comm
-    except OSError:
-        pass
+    _prctl(15, module.encode()[:15])  # PR_SET_NAME: what top and ps -o comm show
     sys.argv = [module, *args]
     exit_now(importlib.import_module(module).main())
 
