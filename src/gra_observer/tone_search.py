@@ -146,26 +146,18 @@ def _golden(fun, lo: np.ndarray, hi: np.ndarray, iters: int = 9) -> list[float]:
     problems at once: ``fun`` maps a list of abscissae (one per problem) to the list of
     their values, so that each step costs one batched evaluation."""
     g = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = [float(x) for x in lo], [float(x) for x in hi]
-    c = [bk - g * (bk - ak) for ak, bk in zip(a, b, strict=True)]
-    d = [ak + g * (bk - ak) for ak, bk in zip(a, b, strict=True)]
-    fc, fd = fun(c), fun(d)
+    states = [(ak, bk, bk - g * (bk - ak), ak + g * (bk - ak))
+              for ak, bk in zip((float(x) for x in lo), (float(x) for x in hi), strict=True)]
+    fc, fd = fun([s[2] for s in states]), fun([s[3] for s in states])
     for _ in range(iters):
         left = [x < y for x, y in zip(fc, fd, strict=True)]
-        for k, lk in enumerate(left):
-            if lk:  # the minimum is in [a, d]
-                b[k], d[k], fd[k] = d[k], c[k], fc[k]
-                c[k] = b[k] - g * (b[k] - a[k])
-            else:
-                a[k], c[k], fc[k] = c[k], d[k], fd[k]
-                d[k] = a[k] + g * (b[k] - a[k])
-        new = fun([ck if lk else dk for ck, dk, lk in zip(c, d, left, strict=True)])
+        steps = [_after(s, lk) for s, lk in zip(states, left, strict=True)]
+        states = [state for state, _ in steps]
+        new = fun([point for _, point in steps])
         for k, (lk, v) in enumerate(zip(left, new, strict=True)):
-            if lk:
-                fc[k] = v
-            else:
-                fd[k] = v
-    return [0.5 * (ak + bk) for ak, bk in zip(a, b, strict=True)]
+            # the minimum in [a, d]: the old c is the new d; else the old d is the new c
+            fc[k], fd[k] = (v, fc[k]) if lk else (fd[k], v)
+    return [0.5 * (s[0] + s[1]) for s in states]
 
 
 def _golden_ahead(fun, lo: np.ndarray, hi: np.ndarray, iters: int = 9,
