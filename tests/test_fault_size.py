@@ -66,12 +66,14 @@ def test_loe_ignores_the_samples_before_the_onset():
 N_ROWS, ONSET, AMP, FREQ, PHASE = 700, 200, math.radians(0.8), 4.37, 0.6
 
 
-def _noisy_tone(surface: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Times and ``d_hat`` rows: unit noise, and from :data:`ONSET` on the oscillation on
-    ``surface``."""
+def _noisy_tone(surface: int, seed: int,
+                lower: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Times and ``d_hat`` rows: noise of deviations :data:`SIGMA` (or of covariance
+    ``lower lower'``), and from :data:`ONSET` on the oscillation on ``surface``."""
     rng = np.random.default_rng(seed)
     t = DT * np.arange(N_ROWS)
-    d = rng.normal(0.0, 1.0, (N_ROWS, NU)) * SIGMA
+    unit = rng.normal(0.0, 1.0, (N_ROWS, NU))
+    d = unit * SIGMA if lower is None else unit @ lower.T
     d[ONSET:, surface] += AMP * np.sin(2 * math.pi * FREQ * t[ONSET:] + PHASE)
     return t, d
 
@@ -112,11 +114,9 @@ def test_correlated_noise_is_weighted_by_its_covariance():
     cov = np.diag(SIGMA) @ np.array([[1.0, -0.9, 0.0], [-0.9, 1.0, 0.0], [0.0, 0.0, 1.0]]) \
         @ np.diag(SIGMA)
     lower = np.linalg.cholesky(cov)
-    t = DT * np.arange(N_ROWS)
     errors = {"deviations": [], "covariance": []}
     for seed in range(24):
-        d = np.random.default_rng(seed).normal(size=(N_ROWS, NU)) @ lower.T
-        d[ONSET:, 1] += AMP * np.sin(2 * math.pi * FREQ * t[ONSET:] + PHASE)
+        _, d = _noisy_tone(1, seed, lower)
         alpha0 = AMP * np.exp(1j * (PHASE - 0.5 * math.pi))
         for how, noise in (("deviations", SIGMA), ("covariance", cov)):
             out = _record(d, np.zeros((N_ROWS, NU, NU)), noise=noise).oscillation(
