@@ -389,3 +389,30 @@ def test_stale_shm_files_of_dead_participants_only_are_removed(tmp_path):
     assert all(not (tmp_path / n).exists() for n in expected)
     for group in ("live_port", "live_segment", "new_segment", "other_domain", "not_fast_dds"):
         assert all((tmp_path / n).exists() for n in names[group]), group
+
+
+def test_settled_clean_waits_out_a_young_group_and_spares_one_whose_lock_is_taken(tmp_path):
+    # Once the run's processes are gone (the bringup's close), a group with free but young
+    # locks is a participant killed while being created (Ctrl-C at start-up): waited for and
+    # removed.  One of another run being created takes its lock meanwhile, and stays.
+    import threading
+
+    from gra_ros.shm import SHM_CREATION_GRACE_S, clean_stale_shm
+
+    orphan = ["fastrtps_port7003", "fastrtps_port7003_el", "sem.fastrtps_port7003_mutex"]
+    other = ["fastrtps_00000000000000bb", "fastrtps_00000000000000bb_el"]
+    for name in orphan + other:
+        (tmp_path / name).write_bytes(b"")
+    fd = os.open(tmp_path / other[1], os.O_RDONLY)
+    taker = threading.Timer(0.1, fcntl.flock, (fd, fcntl.LOCK_EX))
+    t0 = time.monotonic()
+    try:
+        taker.start()
+        assert clean_stale_shm(5, since=time.time() - 60, shm_dir=tmp_path) == []  # too young
+        removed = clean_stale_shm(5, since=time.time() - 60, shm_dir=tmp_path, settle=True)
+    finally:
+        taker.join()
+        os.close(fd)
+    assert sorted(removed) == sorted(orphan)
+    assert all((tmp_path / n).exists() for n in other)
+    assert time.monotonic() - t0 < SHM_CREATION_GRACE_S + 0.3

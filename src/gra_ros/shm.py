@@ -71,7 +71,8 @@ def _stale(files: list[Path], since: float, now: float) -> bool:
     return all(_lock_is_free(path) for path in locks)
 
 
-def clean_stale_shm(domain_id: int, since: float, shm_dir: Path = SHM_DIR) -> list[str]:
+def clean_stale_shm(domain_id: int, since: float, shm_dir: Path = SHM_DIR,
+                    settle: bool = False) -> list[str]:
     """Remove the Fast DDS shared-memory files left by dead participants.
 
     What ``fastdds shm clean`` removes: segments and ports whose lock files (``_el``, ``_sl``)
@@ -90,6 +91,11 @@ def clean_stale_shm(domain_id: int, since: float, shm_dir: Path = SHM_DIR) -> li
         When the run's first participant could have been created (Unix time, s).
     shm_dir : path
         Where the files are (Linux: ``/dev/shm``).
+    settle : bool
+        Once every process of the run is gone: a group whose locks are free but younger than
+        ``SHM_CREATION_GRACE_S`` is then waited for (at most that long) and judged again,
+        instead of being left.  A participant killed while it was being created leaves such
+        a group; one of another run, being created right now, holds its locks by then.
 
     Returns
     -------
@@ -110,12 +116,15 @@ def clean_stale_shm(domain_id: int, since: float, shm_dir: Path = SHM_DIR) -> li
     low = _RTPS_BASE + _RTPS_GAIN * domain_id
     now = time.time()
     removed: list[str] = []
+    young = 0.0  # the longest a group with free locks has to age before it can be judged
     for (kind, ident), files in groups.items():
         own_domain = kind == "port" and low <= int(ident) < low + _RTPS_GAIN
         if not own_domain and (kind == "port" and int(ident) >= _RTPS_BASE):
             continue  # another domain's port: its run cleans it
         if kind == "segment" and not any(f.name.endswith("_el") for f in files):
             continue  # a segment without its lock file is not Fast DDS's to judge here
+        if settle:
+            young = max(young, _settling(files, now))
         if _stale(files, -math.inf if own_domain else since - 1.0, now):
             # The locks go last, so a participant never finds a segment without them.
             for path in sorted(files, key=lambda f: f.name.endswith(("_el", "_sl"))):
@@ -124,7 +133,23 @@ def clean_stale_shm(domain_id: int, since: float, shm_dir: Path = SHM_DIR) -> li
                     removed.append(path.name)
                 except FileNotFoundError:
                     pass
+    if young > 0.0:
+        time.sleep(young)
+        removed += clean_stale_shm(domain_id, since, shm_dir)
     return removed
+
+
+def _settling(files: list[Path], now: float) -> float:
+    """How long until the youngest lock file of a group whose locks are all free is
+    ``SHM_CREATION_GRACE_S`` old (0 if none is that young, or a lock is held)."""
+    locks = [path for path in files if path.name.endswith(("_el", "_sl"))]
+    try:
+        ages = [now - path.stat().st_ctime for path in locks]
+    except OSError:
+        return 0.0
+    if not ages or min(ages) >= SHM_CREATION_GRACE_S or not all(map(_lock_is_free, locks)):
+        return 0.0
+    return SHM_CREATION_GRACE_S - min(ages) + 0.01
 
 
 def process_start_time(pid: int) -> float:

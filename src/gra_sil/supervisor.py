@@ -426,8 +426,8 @@ class Supervisor:
         stop_processes([p for n, p in self.procs.items() if n != RECORDER], NODE_STOP_S)
         if RECORDER in self.procs:
             stop_processes([self.procs[RECORDER]], RECORDER_CLOSE_S)
-        if self.procs:
-            clean_stale_shm(self.ros.domain_id, self._since)
+        if self.procs:  # all of them gone: a young group is one of theirs, left mid-creation
+            clean_stale_shm(self.ros.domain_id, self._since, settle=True)
 
     def _watch(self) -> None:
         """One round of :meth:`monitor`: spin, check the processes, the watchdogs, the time."""
