@@ -9,9 +9,10 @@ import pytest
 
 from aero_toy import build_toy, closed_loop, one_minus_cosine
 from gra_contract.scenario import DEFAULT_NOISE_STD
-from gra_contract.topics import REFERENCE_FIELDS, SENSOR_FIELDS
+from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS, REFERENCE_FIELDS, SENSOR_FIELDS
 from gra_controller.adaptive import ControllerError, FTCController, FTCParams
 from gra_controller.base import Controller
+from gra_controller.ofc_counter import OscillationCounter
 from gra_controller.openloop import OpenLoopController
 from gra_controller.reference import ReferenceModel
 from gra_controller.sof import SOFController, SOFError, SOFParams
@@ -386,3 +387,28 @@ def test_runtime_reports_the_fallback_for_diagnostics(toy):
     assert status["fallback"] == "true" and status["fallback_step"] == "0"
     assert "fa_hat[roa] = inf" in status["fallback_reason"]
     assert ControllerRuntime(sc, toy, "ol").status()["fallback"] == "false"
+
+
+def test_ofc_counter_holds_through_a_confidence_dip_and_lets_go_with_the_kind(dm_servo):
+    # Engaged at the confidence threshold, the counter stays on while the diagnosis still names
+    # the oscillation (a window's dip would switch it off and on within 0.1 s); it lets go
+    # when the diagnosis names something else, and a reset forgets it.
+    n = len(DIAGNOSIS_PER_SURFACE)
+    nu = dm_servo.n_u
+    counter = OscillationCounter(dm_servo, DT, SERVO.max_rate)
+
+    def row(conf, kind="ofc_solid"):
+        d = np.zeros(n * nu)
+        d[0:n] = [FAULT_KINDS[kind], conf, 0.0, 0.0, math.radians(1.0), 7.0, 0.3, 1.0]
+        return d
+
+    def respond(d):
+        return counter.respond(d, 0.9, [1.0] * nu, [0.0] * nu, 2.0)
+
+    assert respond(row(0.5)) is None  # not yet confident: not engaged
+    assert respond(row(0.95)) is not None and counter.engaged == (0, FAULT_KINDS["ofc_solid"])
+    assert respond(row(0.5)) is not None  # the dip: held
+    assert respond(row(0.5, "ofc_liquid")) is None and counter.engaged is None  # another kind
+    respond(row(0.95))
+    counter.reset()
+    assert counter.engaged is None and respond(row(0.5)) is None

@@ -388,9 +388,10 @@ class FTCController:
         self.ref.set_command(self._r)
         self.saturated = False
         self.w_hat = 0.0
-        self.fallback = False
-        self.fallback_reason = ""
+        self.fallback, self.fallback_reason = False, ""
         self.fallback_step: int | None = None
+        if self._counter is not None:
+            self._counter.reset()
 
     G_e = property(lambda self: self.gains.G_e, doc="Current ``G_e`` (Eq. 22).")
     G_m = property(lambda self: self.gains.G_m, doc="Current ``G_m`` (Eq. 23).")

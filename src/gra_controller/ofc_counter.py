@@ -84,6 +84,11 @@ class OscillationCounter:
         self.effort = float(effort)
         self._key: tuple[int, int, float] | None = None
         self._K = np.zeros(dm.n_u, dtype=complex)
+        self.reset()
+
+    def reset(self) -> None:
+        """No oscillation countered yet."""
+        self.engaged: tuple[int, int] | None = None  # (surface, kind) being countered
 
     @classmethod
     def for_ftc(cls, designed: Any) -> OscillationCounter:
@@ -96,7 +101,11 @@ class OscillationCounter:
     def respond(self, diagnosis: np.ndarray, confidence: float, l_list: list[float],
                 f_list: list[float], t: float) -> list[float] | None:
         """The counter-command at time ``t`` of an OFC the diagnosis fields ``diagnosis``
-        identify with at least ``confidence``, or ``None``.
+        identify with at least ``confidence``, or ``None``.  Once engaged, the counter holds
+        while the diagnosis still names that oscillation on that surface, whatever the
+        confidence of a window: a dip below ``confidence`` (a sister hypothesis close for an
+        evaluation, the kind still shown) would switch the counter off and on again within
+        0.1 s, and the switching transient excites the loads it is there to cut.
 
         The oscillation is then handled by the counter-command instead of the FTC's fault
         compensation: ``f_s`` is set to 0 (the sine has no mean; compensating the estimator's
@@ -107,15 +116,20 @@ class OscillationCounter:
         n = len(DIAGNOSIS_PER_SURFACE)
         liquid, solid_code = FAULT_KINDS["ofc_liquid"], FAULT_KINDS["ofc_solid"]
         if max(diagnosis[::n].tolist()) < liquid:  # the usual case: no oscillation named
+            self.engaged = None
             return None
         for s in range(len(l_list)):
             kind, conf, _, _, amp, freq, phase, _ = diagnosis[n * s : n * (s + 1)].tolist()
-            if int(kind) in (liquid, solid_code) and conf >= confidence:
+            named = (s, int(kind))
+            if int(kind) in (liquid, solid_code) and (conf >= confidence
+                                                      or named == self.engaged):
+                self.engaged = named
                 solid = int(kind) == solid_code
                 f_list[s] = 0.0
                 if solid:
                     l_list[s] = 0.0
                 return self.command(s, solid, amp, freq, phase, t)
+        self.engaged = None
         return None
 
     def gains(self, surface: int, solid: bool, f: float) -> np.ndarray:
