@@ -16,7 +16,7 @@ from gra_observer import fault_response
 from gra_observer.diagnosis import Diagnoser, DiagnosisError, DiagnosisParams
 from gra_observer.fault_response import GRID_STEP_HZ, FaultResponse
 from gra_observer.runtime import ObserverRuntime
-from gra_observer.tone_search import _golden, _lstsq, _ToneEnergy
+from gra_observer.tone_search import _golden, _ToneEnergy
 from gra_plant.runtime import plant_models
 from gra_sil.identify import Case, evaluate_case
 from gra_sil.loop import run
@@ -106,6 +106,18 @@ def test_loe_during_the_gust_identified(base):
     assert d["kind"] == 2 and abs(d["l"] - 0.3) <= 0.10
 
 
+@pytest.mark.parametrize("surface", SURFACES)
+def test_lock_at_neutral_is_a_lock_not_undetermined(base, surface):
+    # A lock at neutral and an LOE of l = 0 give the same deflection: the bank holds them as
+    # one hypothesis (the lock), so that the two do not split the posterior between them
+    # window after window and leave the kind undetermined.  The probe moves the commands
+    # (without it a still surface cannot tell a lock near neutral from an LOE at all).
+    ev = FaultEvent(surface=surface, kind="lip", value=0.0, start_time=2.0)
+    d, _ = _diag_at(_run(base, ev, seed=2, ftc={"probe_amplitude": "1deg"}), 4.0, surface)
+    assert d["kind"] == 1
+    assert abs(d["lock"]) <= 0.25 * DEG and d["l"] <= 0.05
+
+
 @pytest.mark.parametrize("seed", [3, 4])
 def test_healthy_runs_declare_nothing(base, seed):
     sc, models = base
@@ -182,26 +194,6 @@ def test_golden_batched_equals_one_problem_at_a_time():
         assert abs(batched[k] - c) < 0.01 * (hi[k] - lo[k])
 
 
-def test_tone_fits_equal_the_explicit_regressor_least_squares(diagnoser):
-    d = diagnoser
-    rng = np.random.default_rng(11)
-    t = 1.0 + d.dt * np.arange(d.W)
-    ys = rng.standard_normal((d.W, d.nu))
-    ps = rng.standard_normal((d.W, d.nu, d.nu))
-    ys[:, 1] += 3.0 * np.cos(2 * math.pi * 6.1 * t)
-    tones = [(f, d.response.at(f)) for f in (2.4, 6.1)]
-    zs = ys[:, :, None] + ps
-    energy = np.stack([np.full(d.nu, np.sum(ys * ys)), np.sum(zs * zs, axis=(0, 1))], axis=1)
-    alphas, rss = d._tone_fits(t, ys, zs, energy, tones)
-    for m, (f, T) in enumerate(tones):
-        for i in range(d.nu):
-            R = d._tone_regressors(t, T[:, i], f)
-            for v, target in enumerate((ys, zs[:, :, i])):
-                coef, want = _lstsq(R, target.ravel())
-                assert alphas[m, i, v] == pytest.approx(complex(coef[0], coef[1]), rel=1e-9)
-                assert rss[m, i, v] == pytest.approx(want, rel=1e-9)
-
-
 def test_frequencies_finds_each_tone_once(diagnoser):
     d = diagnoser
     rng = np.random.default_rng(5)
@@ -213,6 +205,22 @@ def test_frequencies_finds_each_tone_once(diagnoser):
     found = sorted(d._frequencies(t, ys, ps))
     assert len(found) == 2
     assert abs(found[0] - 3.13) < 0.02 and abs(found[1] - 7.61) < 0.02
+
+
+def test_frequencies_refines_the_solid_target_apart_from_d_hat(diagnoser):
+    # A solid OFC's d_hat holds the tone and the surface's own -u_h.  With two cycles in the
+    # window both peak in one periodogram bin, and d_hat's refined frequency is several per
+    # cent off; the target with -u_h added back (the solid hypothesis's own) gives the tone's.
+    d = diagnoser
+    rng = np.random.default_rng(5)
+    t = 1.0 + d.dt * np.arange(d.W)
+    u = np.sin(2 * math.pi * 1.45 * t + 0.4)
+    ys = 0.05 * rng.standard_normal((d.W, d.nu))
+    ys[:, 1] += 2.5 * np.sin(2 * math.pi * 1.24 * t) - u
+    ps = np.zeros((d.W, d.nu, d.nu))
+    ps[:, 1, 1] = u
+    found = d._frequencies(t, ys, ps)
+    assert any(abs(f - 1.24) < 0.005 for f in found), found
 
 
 def test_band_without_enough_periodogram_bins_is_refused(base):

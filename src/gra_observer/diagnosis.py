@@ -25,9 +25,16 @@ squares over a sliding window and compared by their generalised likelihood ratio
 healthy model (multiple-model / GLR detection and isolation: Willsky and Jones, *IEEE TAC*
 21(1), 1976; Basseville and Nikiforov, *Detection of Abrupt Changes*, 1993, Ch. 7), with a
 penalty per fitted parameter (Schwarz's criterion) so that a richer model wins only when the
-data ask for it.  The OFC frequency is the single-tone maximum-likelihood estimate (the
-periodogram peak refined by a golden-section search of the least-squares fit, Rife and
-Boorstyn, *IEEE Trans. Inf. Theory* 20(5), 1974).  The ``l`` of an LOE is trusted only
+data ask for it.  Each hypothesis holds from a change time inside the window on, healthy
+before it: the GLR's maximum-likelihood change time (Willsky and Jones 1976), searched at
+each evaluation step with ``_MIN_SPAN`` of window after it, and counted as one more parameter
+when it is past the window's start; once a fault is detected, no later than its detection.
+Without it, while the window straddles the onset every hypothesis fits the healthy part
+badly, and the one that wins is the one that fits that part least badly (an LOE's first
+windows looked like a solid OFC at a frequency of ``u_h``).
+The OFC frequency is the single-tone maximum-likelihood estimate (the periodogram peak
+refined by a golden-section search of the least-squares fit, Rife and Boorstyn, *IEEE Trans.
+Inf. Theory* 20(5), 1974).  The ``l`` of an LOE is trusted only
 under persistent excitation: the filtered regressor must carry enough energy (in noise units)
 that the estimate's standard deviation is below ``pe_std``; else the LOE and LIP hypotheses
 are withheld and the surface is reported "fault of undetermined kind" (a probing command,
@@ -40,7 +47,10 @@ lock's position: while the window straddles the onset they slide); an LOE or a l
 neutral must fit the window down to the noise (a residual check: a solid OFC not yet
 resolved looks like either, with its oscillation left over); an oscillation at the very
 bottom of the band is a trend; liquid and solid are not swapped while the surface is too
-still to tell them apart.  An identified fault's size is estimated over its whole record
+still to tell them apart.  A dead surface is one hypothesis, the lock: an LOE of ``l = 0``
+and a lock at neutral give the same deflection (Table 1), so an LOE fit with ``l_hat`` at
+or below ``_DEAD_L`` is left out of the bank rather than splitting the posterior with the
+lock window after window.  An identified fault's size is estimated over its whole record
 since its onset, the kind held fixed (:mod:`gra_observer.fault_size`).
 
 Sensor noise reaches ``d_hat`` coloured (the estimator low-passes it); the likelihoods are
@@ -62,9 +72,10 @@ from gra_contract.config import load, setting, validate
 from gra_contract.topics import DIAGNOSIS_PER_SURFACE, FAULT_KINDS, KIND_UNDETERMINED
 from gra_design.linear import DesignError
 from gra_observer import tone_search
+from gra_observer.change_fits import ChangeFits, change_times
 from gra_observer.fault_response import FaultResponse
 from gra_observer.fault_size import FaultSizer
-from gra_observer.tone_search import _lstsq, _ToneEnergy
+from gra_observer.tone_search import ToneCandidates, _lstsq
 
 #: Kind codes as in ``gra_contract.topics.FAULT_KINDS``, plus ``KIND_UNDETERMINED`` (-1): a
 #: fault is detected but its kind is not (yet) identified.
@@ -90,9 +101,17 @@ _STEADY_LOCK = math.radians(0.1)
 _LOCK_CLEAR = math.radians(2.0)
 #: Margin (rad) around [0, u_h], where an LOE holds a surface (Diagnoser._adequate).
 _LOE_RANGE_MARGIN = math.radians(0.25)
+#: Shortest part of the window after a hypothesis's change time (s) (change_fits).
+_MIN_SPAN = 0.3
+#: An LOE fit with l_hat at or below this is a dead surface, which the lock hypothesis
+#: already holds (Diagnoser._fits): an LOE of l = 0 and a lock at neutral are one fault.
+_DEAD_L = 0.05
 #: An oscillation whose refined frequency lies within this fraction of f_min above it is
 #: a trend (a step in the window), not an oscillation (Diagnoser._frequencies).
 _EDGE = 0.05
+#: Refined candidate frequencies closer than this fraction are one (Diagnoser._frequencies):
+#: a quarter of the 2 % that a kind's frequency may move between two windows (_steady).
+_MERGE = 0.005
 
 
 class DiagnosisError(DesignError):
@@ -187,6 +206,8 @@ class _Fit:
     excited: bool = True  # u_h excited enough to trust an LOE's l (lock: to tell it from one)
     info: float = 0.0  # LOE: information on a, 1 / var(a), discounted by the misfit
     misfit: float = 0.0  # LOE, LIP: residual variance per sample, noise units
+    rival: float = math.inf  # LOE: the score of the lock on its surface
+    late: bool = False  # fitted from a change time after the window's start
 
 
 class Diagnoser:
@@ -213,15 +234,14 @@ class Diagnoser:
         self.nu = nu = self.response.nu
         self.W = max(int(round(p.window / dt)), 16)
         self.every = max(int(round(p.every / dt)), 1)
-        self._nfft = 1 << int(math.ceil(math.log2(2 * self.W)))
-        self._freqs = np.fft.rfftfreq(self._nfft, dt)
-        band = np.flatnonzero((self._freqs >= p.f_min) & (self._freqs <= p.f_max))
-        if band.size < 3:
-            raise DiagnosisError(f"f_min ({p.f_min:g} Hz) to f_max ({p.f_max:g} Hz) holds "
-                                 f"{band.size} periodogram bin(s) of {self._freqs[1]:.3g} Hz; "
-                                 f"widen the band (or the window)")
-        self._band = slice(int(band[0]), int(band[-1]) + 1)  # contiguous
-        self._hann = np.hanning(self.W)[:, None]
+        # change times searched in a window: every evaluation's step, _MIN_SPAN before its end
+        self._change = ChangeFits(self.W, change_times(self.W, self.every, int(round(
+            _MIN_SPAN / dt))), self.sigma, p.noise_dof)
+        try:
+            self._candidates = ToneCandidates(self.W, dt, p.f_min, p.f_max, _PEAK_RATIO, _EDGE,
+                                              _MERGE)
+        except ValueError as e:
+            raise DiagnosisError(str(e)) from None
         # columns: u_h of each surface on that surface, and the known (predicted) deflection
         self._state = self.response.new_filter(nu + 1)
         self._scratch = np.empty_like(self._state)
@@ -232,7 +252,8 @@ class Diagnoser:
         # ring buffer rows: [t of d, d_hat (nu), filtered u_h responses (nu x nu, [j, i])]
         self._buf = np.zeros((self.W, 1 + nu + nu * nu))
         self._buf_ps = self._buf[:, 1 + nu :].reshape(self.W, nu, nu)  # a view
-        self._sizer = FaultSizer(self.response, designed.d_cov, dt, p, float(self._freqs[1]))
+        self._sizer = FaultSizer(self.response, designed.d_cov, dt, p,
+                                 self._candidates.resolution)
         self.reset()
 
     def reset(self) -> None:
@@ -241,6 +262,7 @@ class Diagnoser:
         self._buf[:] = 0.0
         self._count = 0
         self._streak = 0
+        self._streak_surface = -1
         self.ratio = 0.0
         self._run_prev: _Fit | None = None
         self._run = 0
@@ -322,7 +344,11 @@ class Diagnoser:
         post /= post.sum()
         self.best = best
         self.ratio = ratio = s0 - best.score
-        self._streak = self._streak + 1 if ratio > p.detect else 0
+        # the windows over the threshold in a row, with the same best surface: the surface
+        # declared is the one they agree on
+        same = self._streak > 0 and best.surface == self._streak_surface
+        self._streak = (self._streak + 1 if same else 1) if ratio > p.detect else 0
+        self._streak_surface = best.surface
         if self.surface is None and self._streak >= p.confirm:
             self.surface, self.t_detect = best.surface, float(t_now)
         if self.surface is None:
@@ -336,10 +362,19 @@ class Diagnoser:
         k_best = min(mine, key=lambda q: fits[q].score)
         if self._sister(fits[k_best]) and not fits[k_best].excited:
             return  # liquid or solid cannot be told apart here: the window says nothing new
+        if self._held(fits, mine, fits[k_best]):
+            return  # the identified kind explains the window about as well
         # probability of the kind among this surface's hypotheses and healthy (0 when all of
-        # them underflow, another surface's hypothesis being far better: no NaN on the topic)
+        # them underflow, another surface's hypothesis being far better: no NaN on the topic):
+        # the kind's fits at every candidate frequency together, and an identified
+        # oscillation's two kinds together while the surface is too still to tell them apart
+        kinds, held = {fits[k_best].kind}, self.identified
+        if (not fits[k_best].excited and held is not None and held.surface == self.surface
+                and {held.kind, fits[k_best].kind} <= {OFC_LIQUID, OFC_SOLID}):
+            kinds = {OFC_LIQUID, OFC_SOLID}
         mass = float(post[0] + sum(post[1 + q] for q in mine))
-        conf = float(post[1 + k_best]) / mass if mass > 0.0 else 0.0
+        conf = (float(sum(post[1 + q] for q in mine if fits[q].kind in kinds)) / mass
+                if mass > 0.0 else 0.0)
         self.confidence = conf
         steady = self._steady(fits[k_best])
         if (conf >= p.confidence and ratio > p.detect and steady and self._adequate(
@@ -377,6 +412,19 @@ class Diagnoser:
         return (held is not None and held.surface == fit.surface
                 and {held.kind, fit.kind} == {OFC_LIQUID, OFC_SOLID})
 
+    def _held(self, fits: list[_Fit], mine: list[int], best: _Fit) -> bool:
+        """Whether the identified kind's own fit in this window is within one parameter's
+        ``penalty`` of ``best``, another kind on the same surface: the identification is
+        then kept (hysteresis between look-alikes).  Late in a run the surfaces move little;
+        when ``u_h`` is nearly one tone, an LOE's ``(l - 1) u_h`` and a solid OFC at that
+        tone predict nearly the same ``d_hat``, and a swap on a few log-likelihood units
+        would be the model's errors deciding."""
+        held = self.identified
+        if held is None or held.surface != best.surface or held.kind == best.kind:
+            return False
+        own = [fits[q].score for q in mine if fits[q].kind == held.kind]
+        return bool(own) and min(own) - best.score < self.params.penalty
+
     def _adequate(self, fit: _Fit) -> bool:
         """Whether an LOE or lock fit explains the window down to the noise: residual
         variance per sample (noise units, about 1 if right) at most ``misfit_max`` (a
@@ -389,11 +437,21 @@ class Diagnoser:
 
         A lock between 0 and the healthy deflection's extremes over the window (to
         ``_LOE_RANGE_MARGIN``), where an LOE would hold the surface, needs the surface to
-        move enough to tell the two (``fit.excited`` of a lock, :meth:`_fits`)."""
+        move enough to tell the two (``fit.excited`` of a lock, :meth:`_fits`).  An LOE
+        must beat the lock on its surface (which can hold the surface where the LOE does) by
+        one parameter's ``penalty``: on a surface that barely moves, the two differ by a few
+        log-likelihood units, within what the model's own errors make.  A lock within
+        ``_LOCK_CLEAR`` of neutral is shown only from a window past its change time: a solid
+        OFC whose oscillation is small at ``d_hat`` fits as such a lock from its onset on,
+        and the window's healthy part, where the lock's step would be, tells them apart."""
         if fit.kind == LIP and not fit.excited:
             return False  # as much an LOE as a lock: _fits
+        if fit.kind == LOE and fit.rival - fit.score < self.params.penalty:
+            return False  # as much a lock as an LOE
         if fit.kind not in (LOE, LIP) or (fit.kind == LIP and abs(fit.p) > _LOCK_CLEAR):
             return True
+        if fit.kind == LIP and fit.late:
+            return False  # the healthy part of the window is where a solid OFC shows
         return fit.misfit <= self.params.misfit_max
 
     def _steady(self, fit: _Fit) -> bool:
@@ -428,20 +486,27 @@ class Diagnoser:
         pen = p.penalty
         tones = [(f, self.response.at(f)) for f in self._frequencies(t, ys, ps)]
         zs = ys[:, :, None] + ps  # (W, channel, surface)
-        energy = np.stack([np.full(self.nu, float(np.sum(ys * ys))),
-                           np.einsum("tji,tji->i", zs, zs)], axis=1)  # (surface, liquid/solid)
-        alphas, tone_rss = self._tone_fits(t, ys, zs, energy, tones)
-        raa = np.einsum("tji,tji->i", ps, ps)
-        a = np.clip(np.einsum("tj,tji->i", ys, ps) / np.where(raa > 0.0, raa, 1.0), -1.0, 0.0)
-        res = ys[:, :, None] - a * ps
-        loe_rss = np.einsum("tji,tji->i", res, res)
+        change = self._change
+        ks = change.ks
+        energy = change.energies(ys, zs)
+        late = pen * (ks > 0)[:, None]  # a change time counts as one more parameter
+        if self.surface is not None:  # a detected fault began before its detection
+            late[(t[ks] > self.t_detect) & (ks > 0)] = math.inf
+        alphas, tone_rss = change.tones(t, ys, zs, energy, tones)
+        tone_score = tone_rss / (2 * kappa) + late[None, :, :, None]
+        k_tone = np.argmin(tone_score, axis=1)[:, None]
+        alphas = np.take_along_axis(alphas, k_tone, axis=1)[:, 0]
+        tone_score = np.take_along_axis(tone_score, k_tone, axis=1)[:, 0]
+        a, raa, loe_rss, k_loe = change.loe(ys, ps, energy[0, 0, 0], late)
         n_all = self.W * self.nu
         # information on a: 1 / var(a), discounted by the residual variance per sample (noise
         # units, about 1 when the model fits)
         info = raa / (kappa * np.maximum(loe_rss / n_all, 1.0))
-        # A lock needs no excitation: with u_h still, an LOE gives d ~ 0, a lock d = p.
-        lock = np.mean(np.diagonal(zs, axis1=1, axis2=2), axis=0)  # d = p - u_h
-        lip_rss = energy[:, 1] - self.W * lock * lock
+        # A lock needs no excitation: with u_h still, an LOE gives d ~ 0, a lock d = p
+        lock, lip_rss = change.lock(zs, energy)
+        k_lip = np.argmin(lip_rss / (2 * kappa) + late, axis=0)
+        cols = np.arange(self.nu)
+        lock, lip_rss = lock[k_lip, cols], lip_rss[k_lip, cols]
         # where an LOE would hold the surface in this window: between 0 and u_h (sigma units)
         u_own = np.diagonal(ps, axis1=1, axis2=2)
         margin = _LOE_RANGE_MARGIN / self.sigma
@@ -450,106 +515,39 @@ class Diagnoser:
         out: list[_Fit] = []
         for i in range(self.nu):
             excited = bool(raa[i] > 0.0 and math.sqrt(kappa / raa[i]) <= p.pe_std)
-            if raa[i] > 0.0:
-                out.append(_Fit(LOE, i, float(loe_rss[i]) / (2 * kappa) + pen * _NPAR[LOE],
+            lip = _Fit(LIP, i, float(lip_rss[i]) / (2 * kappa) + late[k_lip[i], 0]
+                       + pen * _NPAR[LIP], p=float(lock[i] * self.sigma[i]),
+                       misfit=float(lip_rss[i]) / n_all, excited=excited or not bool(like_loe[i]),
+                       late=bool(k_lip[i] > 0))
+            if raa[i] > 0.0 and a[i] > _DEAD_L - 1.0:
+                out.append(_Fit(LOE, i, float(loe_rss[i]) / (2 * kappa) + late[k_loe[i], 0]
+                                + pen * _NPAR[LOE],
                                 a=float(a[i]), excited=excited, info=float(info[i]),
-                                misfit=float(loe_rss[i]) / n_all))
-            out.append(_Fit(LIP, i, float(lip_rss[i]) / (2 * kappa) + pen * _NPAR[LIP],
-                            p=float(lock[i] * self.sigma[i]), misfit=float(lip_rss[i]) / n_all,
-                            excited=excited or not bool(like_loe[i])))
+                                misfit=float(loe_rss[i]) / n_all, rival=lip.score))
+            out.append(lip)
             for m, (f_hat, _) in enumerate(tones):
                 for v, kind in enumerate((OFC_LIQUID, OFC_SOLID)):
                     alpha = complex(alphas[m, i, v])
                     if abs(alpha) >= p.min_amplitude:
-                        out.append(_Fit(kind, i, float(tone_rss[m, i, v]) / (2 * kappa)
+                        out.append(_Fit(kind, i, float(tone_score[m, i, v])
                                         + pen * _NPAR[kind], alpha=alpha, f=f_hat,
                                         excited=excited))
         return out
 
-    def _tone_fits(self, t: np.ndarray, ys: np.ndarray, zs: np.ndarray, energy: np.ndarray,
-                   tones: list[tuple[float, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-        """Least-squares ``alpha`` and residual sum of squares of ``d_i = Re(alpha exp(j w
-        t))`` for each tone ``m``, surface ``i`` and kind ``v`` (0: liquid, target ``ys``;
-        1: solid, target ``zs[:, :, i]``; ``energy[i, v]`` the target's sum of squares),
-        shapes (tones, nu, 2).
-
-        The regressors of :meth:`_tone_regressors` are ``x = exp(j w t) c_j`` with ``c =
-        T[:, i] / sigma``; since ``|exp(j w t)| = 1`` their normal equations need only the
-        window's projections on ``exp(j w t)``: ``Re x . Re x = (W |c|^2 + Re(S c.c)) / 2``,
-        ``Im x . Im x = (W |c|^2 - Re(S c.c)) / 2``, ``Re x . Im x = Im(S c.c) / 2`` with
-        ``S = sum exp(2 j w t)``, and ``y . x = c . (y projected)``; the same least squares
-        without forming the (W nu) x 2 regressor matrix."""
-        nu, W = self.nu, self.W
-        alphas = np.zeros((len(tones), nu, 2), dtype=complex)
-        rss = np.zeros((len(tones), nu, 2))
-        if tones:  # complex once: each product with exp(j w t) below would cast them again
-            ys, zs = ys.astype(complex), zs.astype(complex)
-        for m, (f, T) in enumerate(tones):
-            e = np.exp(1j * 2.0 * math.pi * f * t)
-            c = T / self.sigma[:, None]  # [channel, surface]
-            proj_y = e @ ys  # (channel,)
-            proj = np.stack([c.T @ proj_y, np.einsum("ji,ji->i", c, np.tensordot(
-                e, zs, axes=(0, 0)))], axis=1)  # c . projected target, (surface, kind)
-            q = complex(np.sum(e * e)) * np.sum(c * c, axis=0)
-            cc = W * np.sum(np.abs(c) ** 2, axis=0)
-            G = np.empty((nu, 2, 2))
-            G[:, 0, 0], G[:, 1, 1] = 0.5 * (cc + q.real), 0.5 * (cc - q.real)
-            G[:, 0, 1] = G[:, 1, 0] = -0.5 * q.imag
-            b = np.stack([proj.real, -proj.imag], axis=1)  # (surface, 2 coefs, kind)
-            try:
-                coef = np.linalg.solve(G, b)
-            except np.linalg.LinAlgError:  # a column of T vanishing: least norm
-                coef = np.stack([np.linalg.lstsq(G[i], b[i], rcond=None)[0]
-                                 for i in range(nu)])
-            alphas[m] = coef[:, 0] + 1j * coef[:, 1]
-            rss[m] = energy - np.sum(b * coef, axis=1)
-        return alphas, rss
-
-    def _tone_regressors(self, t: np.ndarray, Ti: np.ndarray, f: float) -> np.ndarray:
-        """Columns of ``d_hat / sigma`` (flattened, channel fastest) for ``d_i = Re(alpha
-        exp(j w t))``: the real and imaginary parts of ``alpha``."""
-        e = np.exp(1j * 2.0 * math.pi * f * t)[:, None] * (Ti / self.sigma)[None, :]
-        return np.column_stack([e.real.ravel(), -e.imag.ravel()])
-
     def _frequencies(self, t: np.ndarray, ys: np.ndarray, ps: np.ndarray) -> list[float]:
-        """Candidate oscillation frequencies: the periodogram peak of ``d_hat``, and of
-        ``d_hat`` with each surface's ``-u_h`` response removed (the solid OFC), each refined
-        by golden section on the single-tone least-squares fit; duplicates merged.
-
-        A peak is a duplicate when an earlier signal's refined frequency lies within one bin
-        of it.  A refined frequency is strictly within one bin of its own peak, so a peak in
-        the same bin as an earlier one is always a duplicate: only the first signal of each
-        bin is refined, all of them at once (one batched fit per golden-section step)."""
+        """Candidate oscillation frequencies (:class:`tone_search.ToneCandidates`) of
+        ``d_hat`` and of ``d_hat`` with each surface's ``-u_h`` response removed (the solid
+        OFC's target).  Every signal with a peak is refined, even one whose peak shares a
+        bin with an earlier signal's: ``d_hat`` of a solid OFC holds the surface's own
+        ``-u_h`` as well as the tone, so that with only a cycle or two in the window its
+        refined frequency can sit several per cent from the tone's, which the target with
+        ``-u_h`` removed gives (its own hypothesis's fit).  Refined frequencies within
+        ``_MERGE`` of an earlier one are duplicates."""
         nu = self.nu
         sigs = np.empty((1 + nu, nu, self.W))  # (signal, channel, time): FFT on rows
         sigs[:] = ys.T
         sigs[1:] += ps.transpose(2, 1, 0)
-        x = (sigs - sigs.mean(axis=2, keepdims=True)) * self._hann[:, 0]
-        F = np.fft.rfft(x, n=self._nfft, axis=2)[:, :, self._band]
-        spec = np.sum(F.real * F.real + F.imag * F.imag, axis=1)  # (signal, band bin)
-        med = tone_search._median_rows(spec)
-        q = np.argmax(spec, axis=1)  # band bin of each signal's peak
-        # A tone of the sizes that matter stands tens of times above the median of the band;
-        # coloured noise alone rarely reaches _PEAK_RATIO.  No candidate, no oscillation
-        # hypothesis (and no cost: most healthy windows stop here).
-        over = (spec[np.arange(1 + nu), q] > _PEAK_RATIO * med).tolist()
-        first: list[int] = []  # the first signal of each peak bin, in signal order
-        for s, b in enumerate(q.tolist()):
-            if over[s] and all(b != q[r] for r in first):
-                first.append(s)
-        if not first:
-            return []
-        half = self._freqs[1] - self._freqs[0]
-        f0 = self._freqs[q[first] + self._band.start]
-        lo = np.maximum(f0 - half, self.params.f_min)
-        hi = np.minimum(f0 + half, self.params.f_max)
-        refined = tone_search._golden_ahead(_ToneEnergy(t, sigs[first]).many, lo, hi)
-        out: list[float] = []
-        edge = (1.0 + _EDGE) * self.params.f_min
-        for f_peak, f_fit in zip(f0, refined, strict=True):
-            if not any(abs(f_peak - f) < half for f in out) and f_fit >= edge:
-                out.append(float(f_fit))
-        return out
+        return self._candidates(t, sigs)
 
     def _l_general(self, t: np.ndarray, ys: np.ndarray, ps: np.ndarray, fit: _Fit) -> float:
         """``l_hat`` from the fit with both ``a`` and the kind's other terms free: LOE's own
@@ -569,7 +567,7 @@ class Diagnoser:
             cols.append(const.ravel())
         else:
             T = self.response.at(fit.f)
-            R = self._tone_regressors(t, T[:, i], fit.f)
+            R = self._change.regressors(t, T[:, i], fit.f)
             cols += [R[:, 0], R[:, 1]]
         coef, _ = _lstsq(np.column_stack(cols), ys.ravel())
         return float(min(max(1.0 + coef[0], 0.0), 1.0))

@@ -1,8 +1,9 @@
 """Numerical helpers of the fault diagnosis (:mod:`gra_observer.diagnosis`): small least
 squares, the single-tone energy of a window as a function of frequency, and a batched
-golden-section search of it (the refinement of the periodogram peak in the single-tone
-maximum-likelihood frequency estimate, Rife and Boorstyn, *IEEE Trans. Inf. Theory* 20(5),
-1974).  Plain numpy; no state."""
+golden-section search of it, and the candidate frequencies of a window (the periodogram peak
+refined by that search: the single-tone maximum-likelihood frequency estimate, Rife and
+Boorstyn, *IEEE Trans. Inf. Theory* 20(5), 1974).  Plain numpy; no state but the candidate
+search's periodogram set-up."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import math
 
 import numpy as np
 
-__all__ = ["_ToneEnergy", "_golden", "_golden_ahead", "_lstsq", "_median_rows", "_ring_window"]
+__all__ = ["ToneCandidates", "_ToneEnergy", "_golden", "_golden_ahead", "_lstsq", "_median_rows",
+           "_ring_window"]
 
 
 def _lstsq(R: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
@@ -236,3 +238,65 @@ def _tree(state, fcd: tuple[float, float], n: int):
             j = 2 * j + 1 if left else 2 * j + 2
 
     return [pt for _, pt in nodes], walk
+
+
+class ToneCandidates:
+    """Candidate oscillation frequencies of windows of ``W`` samples at ``dt`` in the band
+    ``[f_min, f_max]`` (Hz).
+
+    A signal's candidate is its periodogram peak in the band (Hann window, zero-padded to at
+    least twice ``W``), kept when it stands ``peak_ratio`` above the band's median, refined by
+    golden section on the single-tone least-squares fit within one bin of it; all signals at
+    once, one batched fit per golden-section step.  A refined frequency within ``edge`` (a
+    fraction of ``f_min``) above ``f_min`` is a trend, a step in the window, not an
+    oscillation; one within ``merge`` (a fraction) of an earlier candidate is a duplicate.
+
+    Raises
+    ------
+    ValueError
+        If the band holds fewer than three periodogram bins.
+    """
+
+    def __init__(self, W: int, dt: float, f_min: float, f_max: float, peak_ratio: float,
+                 edge: float, merge: float) -> None:
+        self.W, self.f_min, self.f_max = int(W), float(f_min), float(f_max)
+        self.peak_ratio, self.edge, self.merge = float(peak_ratio), float(edge), float(merge)
+        self._nfft = 1 << int(math.ceil(math.log2(2 * self.W)))
+        self.freqs = np.fft.rfftfreq(self._nfft, dt)
+        band = np.flatnonzero((self.freqs >= f_min) & (self.freqs <= f_max))
+        if band.size < 3:
+            raise ValueError(f"f_min ({f_min:g} Hz) to f_max ({f_max:g} Hz) holds "
+                             f"{band.size} periodogram bin(s) of {self.freqs[1]:.3g} Hz; "
+                             f"widen the band (or the window)")
+        self._band = slice(int(band[0]), int(band[-1]) + 1)  # contiguous
+        self._hann = np.hanning(self.W)
+
+    @property
+    def resolution(self) -> float:
+        """The periodogram's bin width (Hz)."""
+        return float(self.freqs[1])
+
+    def __call__(self, t: np.ndarray, sigs: np.ndarray) -> list[float]:
+        """The candidates of ``sigs`` (signal, channel, time), sampled at ``t``, in signal
+        order."""
+        x = (sigs - sigs.mean(axis=2, keepdims=True)) * self._hann
+        F = np.fft.rfft(x, n=self._nfft, axis=2)[:, :, self._band]
+        spec = np.sum(F.real * F.real + F.imag * F.imag, axis=1)  # (signal, band bin)
+        med = _median_rows(spec)
+        q = np.argmax(spec, axis=1)  # band bin of each signal's peak
+        # A tone of the sizes that matter stands tens of times above the median of the band;
+        # coloured noise alone rarely reaches peak_ratio.  No candidate, no cost (most
+        # healthy windows stop here).
+        tuned = np.flatnonzero(spec[np.arange(sigs.shape[0]), q] > self.peak_ratio * med)
+        if tuned.size == 0:
+            return []
+        half = self.freqs[1] - self.freqs[0]
+        f0 = self.freqs[q[tuned] + self._band.start]
+        lo, hi = np.maximum(f0 - half, self.f_min), np.minimum(f0 + half, self.f_max)
+        refined = _golden_ahead(_ToneEnergy(t, sigs[tuned]).many, lo, hi)
+        out: list[float] = []
+        edge = (1.0 + self.edge) * self.f_min
+        for f_fit in refined:
+            if f_fit >= edge and not any(abs(f_fit - f) <= self.merge * f for f in out):
+                out.append(float(f_fit))
+        return out
