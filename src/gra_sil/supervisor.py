@@ -426,8 +426,12 @@ class Supervisor:
         stop_processes([p for n, p in self.procs.items() if n != RECORDER], NODE_STOP_S)
         if RECORDER in self.procs:
             stop_processes([self.procs[RECORDER]], RECORDER_CLOSE_S)
-        if self.procs:  # all of them gone: a young group is one of theirs, left mid-creation
-            clean_stale_shm(self.ros.domain_id, self._since, settle=True)
+        if self.procs:
+            # All of them gone.  Ended in start-up, a participant may have died while it was
+            # being created: a young group with free locks is then theirs (waited for);
+            # once the plant reports, every participant of the run was made long before.
+            clean_stale_shm(self.ros.domain_id, self._since,
+                            settle="plant" not in self.diagnostics)
 
     def _watch(self) -> None:
         """One round of :meth:`monitor`: spin, check the processes, the watchdogs, the time."""
