@@ -59,7 +59,7 @@ def test_loe_and_lock_fits_equal_the_explicit_least_squares_at_their_best_change
     late = np.zeros((fits.ks.size, NU))
     late[1:] = 0.5
     a, raa, rss, best = fits.loe(ys, ps, float(np.sum(ys * ys)), late)
-    lock, lip_rss = fits.lock(zs, energy)
+    lock, lip_rss, lock_best = fits.lock(zs, energy, late)
     for i in range(NU):
         scores, locks = [], []
         for k, k0 in enumerate(fits.ks):
@@ -71,9 +71,15 @@ def test_loe_and_lock_fits_equal_the_explicit_least_squares_at_their_best_change
             p = float(np.mean(own))
             r_lock = float(np.sum(ys[:k0] ** 2) + np.sum(zs[k0:, :, i] ** 2)
                            - own.size * p * p)
-            locks.append((p, r_lock))
-            assert lock[k, i] == pytest.approx(p, rel=1e-9)
-            assert lip_rss[k, i] == pytest.approx(r_lock, rel=1e-9)
+            locks.append((r_lock / (2 * 1.7) + late[k, i], p, r_lock))
+        assert lock_best[i] == int(np.argmin([s[0] for s in locks]))
+        for k in range(fits.ks.size):  # each change time, the only one allowed
+            only = np.full_like(late, np.inf)
+            only[k] = 0.0
+            p_k, rss_k, best_k = fits.lock(zs, energy, only)
+            assert best_k[i] == k
+            assert p_k[i] == pytest.approx(locks[k][1], rel=1e-9)
+            assert rss_k[i] == pytest.approx(locks[k][2], rel=1e-9)
         k_best = int(np.argmin([s[0] for s in scores]))
         assert best[i] == k_best
         _, a_k, xx, r = scores[k_best]

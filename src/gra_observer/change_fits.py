@@ -81,17 +81,25 @@ class ChangeFits:
         s_pp = tail(np.einsum("tji,tji->ti", ps, ps), ks)
         a = np.clip(s_yp / np.where(s_pp > 0.0, s_pp, 1.0), -1.0, 0.0)
         rss = energy - 2.0 * a * s_yp + a * a * s_pp
-        best = np.argmin(rss / (2.0 * self.noise_dof) + late, axis=0)
-        cols = np.arange(self.nu)
+        best, cols = self._best(rss, late), np.arange(self.nu)
         return a[best, cols], s_pp[best, cols], rss[best, cols], best
 
-    def lock(self, zs: np.ndarray, energy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each surface's lock, ``d = p - u_h`` from a change time on (Table 1): the mean of
-        the surface's own channel of ``zs`` over the span, (K, nu) in noise units, and the
-        residual sum of squares (K, nu); ``energy`` from :meth:`energies`."""
+    def lock(self, zs: np.ndarray, energy: np.ndarray, late: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each surface's lock, ``d = p - u_h`` from a change time on (Table 1), at its best
+        change time: the mean of the surface's own channel of ``zs`` over the span (noise
+        units), the residual sum of squares, and the change time's index in ``ks``;
+        ``energy`` from :meth:`energies`, ``late`` as for :meth:`loe`."""
         n = (self.W - self.ks)[:, None]
         p = tail(np.diagonal(zs, axis1=1, axis2=2), self.ks) / n
-        return p, energy[:, :, 1] - n * p * p
+        rss = energy[:, :, 1] - n * p * p
+        best, cols = self._best(rss, late), np.arange(self.nu)
+        return p[best, cols], rss[best, cols], best
+
+    def _best(self, rss: np.ndarray, late: np.ndarray) -> np.ndarray:
+        """Each surface's change time (index in ``ks``) of least score, residual over twice
+        ``noise_dof`` plus ``late`` (K, nu)."""
+        return np.argmin(rss / (2.0 * self.noise_dof) + late, axis=0)
 
     def tones(self, t: np.ndarray, ys: np.ndarray, zs: np.ndarray, energy: np.ndarray,
               tones: list[tuple[float, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:

@@ -503,10 +503,7 @@ class Diagnoser:
         # units, about 1 when the model fits)
         info = raa / (kappa * np.maximum(loe_rss / n_all, 1.0))
         # A lock needs no excitation: with u_h still, an LOE gives d ~ 0, a lock d = p
-        lock, lip_rss = change.lock(zs, energy)
-        k_lip = np.argmin(lip_rss / (2 * kappa) + late, axis=0)
-        cols = np.arange(self.nu)
-        lock, lip_rss = lock[k_lip, cols], lip_rss[k_lip, cols]
+        lock, lip_rss, k_lip = change.lock(zs, energy, late)
         # where an LOE would hold the surface in this window: between 0 and u_h (sigma units)
         u_own = np.diagonal(ps, axis1=1, axis2=2)
         margin = _LOE_RANGE_MARGIN / self.sigma

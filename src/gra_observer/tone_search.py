@@ -290,7 +290,7 @@ class ToneCandidates:
         tuned = np.flatnonzero(spec[np.arange(sigs.shape[0]), q] > self.peak_ratio * med)
         if tuned.size == 0:
             return []
-        half = self.freqs[1] - self.freqs[0]
+        half = self.resolution
         f0 = self.freqs[q[tuned] + self._band.start]
         lo, hi = np.maximum(f0 - half, self.f_min), np.minimum(f0 + half, self.f_max)
         refined = _golden_ahead(_ToneEnergy(t, sigs[tuned]).many, lo, hi)
