@@ -113,7 +113,7 @@ def start(index: int, work: Path, args: argparse.Namespace) -> Run:
     lease = pick_domain_id()
     folder = work / f"run-{index:04d}"
     folder.mkdir()
-    cmd = [sys.executable, "-m", "gra_sil.cli", "run", args.scenario, "--controller",
+    cmd = [sys.executable, "-m", "gra_sil", "run", args.scenario, "--controller",
            args.controller, "--duration", f"{args.duration:g}", "--quiet",
            "--bag", str(folder / "run.mcap"), "--domain", str(int(lease)),
            "--timeout", f"{args.timeout:g}"]

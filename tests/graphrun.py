@@ -16,7 +16,8 @@ from gra_contract.topics import INJECT_SERVICE, STATUS_SERVICE
 from gra_ros.client import ros_client
 from gra_ros.env import pick_domain_id
 
-GRA_SIL = [sys.executable, "-m", "gra_sil.cli"]
+#: The command as a user runs it (gra_sil.console: the early fork server of `run`).
+GRA_SIL = [sys.executable, "-m", "gra_sil"]
 
 
 def child_env() -> dict[str, str]:

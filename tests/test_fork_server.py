@@ -10,13 +10,14 @@ started with another environment), the command is started as it is.
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from gra_sil import processes
+from gra_sil import early, processes
 from graphrun import finish, run_info, start_run
 
 
@@ -93,7 +94,125 @@ def test_set_environ_touches_only_what_differs(monkeypatch):
     monkeypatch.delenv("GRA_TEST_NEW", raising=False)
     wanted = {k: v for k, v in os.environ.items() if k != "GRA_TEST_DROP"}
     wanted["GRA_TEST_NEW"] = "1"
-    processes._set_environ(wanted)
+    early.set_environ(wanted)
     assert dict(os.environ) == wanted
-    processes._set_environ({**wanted, "GRA_TEST_NEW": None})
+    early.set_environ({**wanted, "GRA_TEST_NEW": None})
     assert "GRA_TEST_NEW" not in os.environ and os.environ["GRA_TEST_KEEP"] == "same"
+
+
+# -- the early fork server of `gra-sil run` (gra_sil.early) ---------------------------------
+def _server_pid() -> int | None:
+    import multiprocessing.forkserver as forkserver
+
+    return forkserver._forkserver._forkserver_pid
+
+
+def _environ(pid: int) -> list[bytes]:
+    return Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+
+
+def test_early_server_has_the_runs_environment_and_is_stopped_when_no_run_takes_it(monkeypatch):
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    early.prestart(["run", "lip", "--quiet"])
+    try:
+        lease, pid = early._early.lease, _server_pid()
+        assert lease is not None and lease.held and pid is not None
+        assert f"ROS_DOMAIN_ID={int(lease)}".encode() in _environ(pid)
+        assert b"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in _environ(pid)
+        assert "ROS_DOMAIN_ID" not in os.environ  # the server's environment only
+    finally:
+        early.discard()
+    assert not lease.held, "the lease of a run that never started is given back"
+    assert _server_pid() is None and not Path(f"/proc/{pid}").exists()
+
+
+def test_early_server_is_taken_only_by_a_run_with_its_environment_and_modules():
+    from gra_ros.env import pick_domain_id
+
+    with pick_domain_id() as lease:
+        d = int(lease)
+        early.prestart(["run", "--domain", str(d), "lip"])
+        assert early.take_lease() is None  # an explicit id: the bringup claims it itself
+        modules = tuple(early.NODE_MODULES.values())
+        try:
+            assert early.adopt(early.child_env(d), modules)
+            assert early._early is None  # taken: from here on it is the bringup's to stop
+        finally:
+            early.stop_server()
+        early.prestart(["run", f"--domain={d}", "lip"])
+        pid = _server_pid()
+        assert not early.adopt(early.child_env(d % 232 + 1), modules)  # another domain
+        assert _server_pid() is None and not Path(f"/proc/{pid}").exists()
+
+
+@pytest.mark.parametrize("argv", [["replay", "bags"], ["run", "--help"], ["run", "-h", "lip"],
+                                  ["run", "lip", "--domain", "0"], ["run", "lip", "--domain"],
+                                  ["run", "lip", "--domain", "x"], []])
+def test_prestart_leaves_other_commands_help_and_bad_domains_to_the_cli(argv, capsys):
+    early.prestart(argv)
+    assert early._early is None and _server_pid() is None
+    assert capsys.readouterr() == ("", "")  # the CLI's own parser says what is wrong
+
+
+def test_a_run_refused_for_bad_input_leaves_no_fork_server(tmp_path):
+    from gra_ros.env import pick_domain_id
+
+    with pick_domain_id() as lease:
+        done = subprocess.run([sys.executable, "-m", "gra_sil", "run", "no-such-scenario",
+                               "--domain", str(int(lease)), "--bag", str(tmp_path / "r.mcap")],
+                              capture_output=True, text=True, timeout=60)
+        mine = f"ROS_DOMAIN_ID={int(lease)}".encode()
+        servers = []
+        for entry in Path("/proc").iterdir():
+            try:
+                if (b"multiprocessing.forkserver" in (entry / "cmdline").read_bytes()
+                        and mine in _environ(int(entry.name))):
+                    servers.append(entry.name)
+            except (OSError, ValueError):
+                continue
+    assert done.returncode == 2 and "no scenario file 'no-such-scenario'" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not servers, f"fork server(s) {servers} outlived the refused run"
+    assert not (tmp_path / "r.mcap").exists()
+
+
+_BUILD_AFTER_FORKHOST = """
+import sys
+import gra_sil.forkhost  # what the fork server imports first
+import rclpy
+from gra_controller.node import ControllerNode
+from gra_faults.node import FaultNode
+from gra_observer.node import ObserverNode
+from gra_plant.node import PlantNode
+from gra_recorder.node import RecorderNode
+rclpy.init(args=["x", "--ros-args", "-p", "scenario:=lip", "-p", "duration:=1.0",
+                 "-p", f"models:={sys.argv[1]}", "-p", f"bag:={sys.argv[2]}"])
+before = set(sys.modules)
+nodes = [cls() for cls in (PlantNode, FaultNode, ObserverNode, ControllerNode, RecorderNode)]
+print(" ".join(sorted(set(sys.modules) - before)))
+for node in nodes:
+    node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+@pytest.mark.graph
+def test_a_node_built_in_the_fork_server_imports_nothing_of_its_own(tmp_path, domain):
+    """What a node imports while it is built runs in each of five processes at once; the fork
+    server imports it once instead (``gra_sil.forkhost.BUILT_WITH``).  A new lazy import of
+    gra-sil's own code, of a ROS message package or of the bag's writer shows up here."""
+    from gra_contract.scenario import load_scenario
+    from gra_design.bundle import write_models
+    from gra_sil.loop import checked_models
+
+    scenario = load_scenario("lip")
+    models = tmp_path / "models.npz"
+    write_models(models, scenario, *checked_models(scenario))
+    done = subprocess.run([sys.executable, "-c", _BUILD_AFTER_FORKHOST, str(models),
+                           str(tmp_path / "r.mcap")], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    late = [m for m in done.stdout.split() if m.startswith((
+        "gra_", "rosidl", "lark", "mcap", "lz4", "zstandard", "scipy", "importlib.metadata"))
+        or "_s__rosidl_typesupport" in m or ".msg." in m or ".srv." in m]
+    assert not late, f"imported while the nodes were built: {late}"

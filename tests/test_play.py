@@ -172,7 +172,7 @@ def test_observer_rerun_on_a_recorded_bag_reproduces_its_estimates(tmp_path, dom
     # bringup's own timeout stops its nodes if the graph does not start.
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
     rec = subprocess.run(
-        [sys.executable, "-m", "gra_sil.cli", "run", "normal", "--controller", "ftc",
+        [sys.executable, "-m", "gra_sil", "run", "normal", "--controller", "ftc",
          "--duration", "0.5", "--bag", str(bag_path), "--quiet", "--timeout", "150"],
         capture_output=True, text=True, timeout=200, env=env,
     )

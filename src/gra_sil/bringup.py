@@ -43,9 +43,7 @@ from gra_ros.env import (
     DomainError,
     DomainLease,
     claim_domain_id,
-    default_blas_threads,
     domain_has_participants,
-    isolated_env,
     pick_domain_id,
     validate_domain_id,
 )
@@ -56,11 +54,12 @@ from gra_ros.realtime import (
     fifo_thread,
     parse_cpus,
 )
+from gra_sil.early import CONTAINER, child_env, explicit_env_domain, take_lease
+from gra_sil.early import NODE_MODULES as MODULES
 from gra_sil.external import check_external
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
 from gra_sil.processes import fork_server
 from gra_sil.supervisor import (
-    CONTAINER,
     EXIT_GRACE_S,
     HANG_S,
     GraphError,
@@ -80,11 +79,6 @@ __all__ = [
 START_ORDER: tuple[str, ...] = ("recorder", "faults", "observer", "controller", "plant")
 #: With ``--compose``: the recorder, and one process holding the four nodes.
 COMPOSED_ORDER: tuple[str, ...] = ("recorder", CONTAINER)
-MODULES: dict[str, str] = {
-    "recorder": "gra_recorder.node", "faults": "gra_faults.node",
-    "observer": "gra_observer.node", "controller": "gra_controller.node",
-    "plant": "gra_plant.node", CONTAINER: "gra_container.node",
-}
 BAG_DIR = Path(__file__).resolve().parents[2] / "bags"
 
 
@@ -182,7 +176,7 @@ def run_graph(opts: RunOptions) -> RunReport:
                          inject_service=opts.inject_service, stall_s=_stall_limit(opts, scenario),
                          composed=NODES if opts.compose else ())
         # A leased id had no bound port; on an explicit one, participants mean: listen.
-        explicit = opts.domain_id is not None or _explicit_env_domain()
+        explicit = opts.domain_id is not None or explicit_env_domain()
         probe = explicit and domain_has_participants(domain)
         # The nodes' priority: its DDS threads, started in here, inherit it.
         # The fork server first: it imports the nodes' modules while the bringup starts.
@@ -300,10 +294,6 @@ def designs_untried(scenario: Scenario) -> bool:
                 or scenario.noise_std != default.noise_std)
 
 
-def _explicit_env_domain() -> bool:
-    return bool(os.environ.get("ROS_DOMAIN_ID", "").strip().lstrip("0"))
-
-
 def _choose_domain(domain_id: int | None, note: str) -> tuple[int, DomainLease | None]:
     """The run's domain: the option, else the user's ``ROS_DOMAIN_ID``, else a leased free one.
 
@@ -318,10 +308,11 @@ def _choose_domain(domain_id: int | None, note: str) -> tuple[int, DomainLease |
     """
     if domain_id is not None:
         source, value = "--domain", domain_id
-    elif _explicit_env_domain():
+    elif explicit_env_domain():
         source, value = "ROS_DOMAIN_ID", os.environ["ROS_DOMAIN_ID"]
     else:
-        lease = pick_domain_id(note=note)
+        # the one gra_sil.early leased at the command's start, if it did
+        lease = take_lease() or pick_domain_id(note=note)
         return int(lease), lease
     try:
         domain = validate_domain_id(value)
@@ -358,13 +349,6 @@ def _refuse_live_graph(ros: RosClient, domain: int) -> None:
             f"{ros.node.get_name()} node is on it); wait for that run to end or choose "
             f"another id"
         )
-
-
-def child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str]:
-    """The environment of every process of the run (``gra-sil node`` may widen discovery)."""
-    env = isolated_env(domain, discovery_range=discovery_range)
-    default_blas_threads(env)  # gra_ros.env.BLAS_THREADS says why
-    return env
 
 
 def node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Scenario,

@@ -6,6 +6,10 @@ bringup, rclpy): a few tenths of a second in which a Ctrl-C used to end in a
 but the standard library, so its handler is in place as soon as the interpreter and the
 ``gra_sil`` package are loaded, and it covers the imports, the parsing and the command.  A
 Ctrl-C before that (the interpreter's own start-up) is beyond any code of ours.
+
+For ``gra-sil run`` it first starts the run's fork server (:mod:`gra_sil.early`, standard
+library and :mod:`gra_ros.env`), so that the server's imports and the bringup's run together;
+one that no run took is stopped before the process exits, however the command ended.
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ def main() -> int:
 
     signal.signal(signal.SIGINT, interrupt)  # until the command installs its own
     try:
+        from gra_sil.early import prestart
+
+        prestart(sys.argv[1:])
         from gra_sil.cli import main as cli_main
 
         status = cli_main()
@@ -46,7 +53,16 @@ def main() -> int:
             raise
         _say_interrupted()
         return INTERRUPTED
+    finally:
+        _discard_early()
     exit_now(status)
+
+
+def _discard_early() -> None:
+    """Stop a fork server started for a run that did not take it (:mod:`gra_sil.early`)."""
+    early = sys.modules.get("gra_sil.early")
+    if early is not None:
+        early.discard()
 
 
 def _say_interrupted() -> None:

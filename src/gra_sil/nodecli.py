@@ -4,7 +4,7 @@ A flight-control computer or a second PC joins a bench this way: ``gra-sil run .
 NAME`` waits for the node instead of starting it (:mod:`gra_sil.external`), and ``gra-sil node
 NAME`` with the run's scenario, controller, rate and duration starts it here.  The node is
 started as the bringup would start it: the same command line and ``--ros-args -p`` parameters
-(:func:`gra_sil.bringup.node_command`), the same environment (:func:`gra_sil.bringup.child_env`:
+(:func:`gra_sil.bringup.node_command`), the same environment (:func:`gra_sil.early.child_env`:
 the domain, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless ``--discovery-range`` widens it,
 the Fast DDS profile, one BLAS thread) and the same SCHED_FIFO priority rule.  Without
 ``--models`` it builds the run's models file itself, as the bringup does, into a temporary

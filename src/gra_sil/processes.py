@@ -19,6 +19,7 @@ from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 from gra_ros.realtime import normal_scheduling
+from gra_sil import early
 from gra_sil.endings import KILL_WAIT_S
 
 #: The last line of a Python traceback: ``RuntimeError: ...``.
@@ -215,50 +216,25 @@ _server_env: dict[str, str] | None = None
 def fork_server(env: Mapping[str, str], modules: Iterable[str]) -> Iterator[None]:
     """A fork server for the run's nodes, ``modules`` imported, while the block runs.
 
-    It is started with the run's environment ``env``, so that a node forked from it has the
-    environment a node started with ``env`` has, ``/proc/<pid>/environ`` included.  It
-    starts at once and imports the nodes' modules while the bringup goes on; the first node
-    forked waits for that.  A process that may not have children of its own (a daemonic
-    multiprocessing worker) starts its nodes as commands instead.
+    It runs with the run's environment ``env``, so that a node forked from it has the
+    environment a node started with ``env`` has, ``/proc/<pid>/environ`` included.  The one
+    :mod:`gra_sil.early` started at the command's start is taken if it has that environment
+    and those modules; otherwise one starts now and imports the modules while the bringup
+    goes on (the first node forked waits for that).  A process that may not have children of
+    its own (a daemonic multiprocessing worker) starts its nodes as commands instead.
     """
     global _server_env
     import multiprocessing
-    import multiprocessing.forkserver as forkserver
 
     if multiprocessing.current_process().daemon or _server_env is not None:
         yield
         return
-    multiprocessing.get_context("forkserver").set_forkserver_preload(
-        ["gra_sil.forkhost", *modules])
-    saved = {name: os.environ.get(name) for name in {*os.environ, *env}}
-    # The server inherits this process's environment at its start, and its signal mask: a
-    # Ctrl-C in the terminal, sent to the bringup's process group, must not reach it before it
-    # has a session of its own (gra_sil.forkhost), nor any node forked from it.
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        _set_environ(env)
-        forkserver.ensure_running()
-    finally:
-        _set_environ(saved)
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+    modules = tuple(modules)
+    if not early.adopt(env, modules):
+        early.start_server(env, modules)
     _server_env = dict(env)
     try:
         yield
     finally:
         _server_env = None
-        # Its nodes are stopped by now, and it holds nothing to save: a SIGKILL spares the
-        # wait for its interpreter's teardown (rclpy and numpy loaded: some 0.2-0.3 s).
-        pid = forkserver._forkserver._forkserver_pid
-        if pid is not None:
-            with contextlib.suppress(OSError):
-                os.kill(pid, signal.SIGKILL)
-        forkserver._forkserver._stop()
-
-
-def _set_environ(values: Mapping[str, str | None]) -> None:
-    """Make ``os.environ`` hold ``values`` (``None``: unset), touching only what differs."""
-    for name in [n for n in os.environ if n not in values or values[n] is None]:
-        del os.environ[name]
-    for name, value in values.items():
-        if value is not None and os.environ.get(name) != value:
-            os.environ[name] = value
+        early.stop_server()

@@ -69,7 +69,7 @@ def run_all(cases: tuple[str, ...] = CASES, controllers: tuple[str, ...] = CONTR
             while pending and len(running) < jobs:
                 case, ctrl = pending.pop(0)
                 lease = pick_domain_id()
-                cmd = [sys.executable, "-m", "gra_sil.cli", "run", case, "--controller", ctrl,
+                cmd = [sys.executable, "-m", "gra_sil", "run", case, "--controller", ctrl,
                        "--bag", str(bag_of[case, ctrl]), "--domain", str(int(lease)), "--quiet"]
                 proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                         text=True)

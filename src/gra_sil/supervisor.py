@@ -56,6 +56,7 @@ from gra_ros.client import RosClient
 from gra_ros.messages import DIAGNOSTICS_QOS, LATCHED_QOS
 from gra_ros.node import EXIT_DISK_FULL, ReadyAnnouncer, end_notice
 from gra_ros.shm import clean_stale_shm, process_start_time
+from gra_sil.early import CONTAINER
 from gra_sil.endings import (
     EXIT_GRACE_S,
     HANG_S,
@@ -85,8 +86,6 @@ __all__ = [
     "describe_exit", "stop_processes",
 ]
 
-#: The process that holds all four nodes with ``--compose`` (``GraphPlan.composed``).
-CONTAINER = "container"
 #: Nodes still running this long after SIGTERM get SIGKILL.
 NODE_STOP_S = 1.0
 #: The recorder has this long to drain and close the bag after the end notice (it takes a

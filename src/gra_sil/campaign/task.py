@@ -187,7 +187,7 @@ def _graph_metrics(run: Any, options: TaskOptions) -> dict[str, float]:
     bag = Path(options.keep_dir or work / "bags") / f"{name}.mcap"
     # No ROS_DOMAIN_ID: the run leases a free domain of its own (never the user's, never 0).
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    cmd = [sys.executable, "-m", "gra_sil.cli", "run", str(scenario_path), "--controller",
+    cmd = [sys.executable, "-m", "gra_sil", "run", str(scenario_path), "--controller",
            run.controller, "--bag", str(bag), "--quiet", "--timeout", f"{options.timeout:g}"]
     try:
         done = subprocess.run(cmd, env=env, capture_output=True, text=True,
