@@ -154,6 +154,25 @@ def test_prestart_leaves_other_commands_help_and_bad_domains_to_the_cli(argv, ca
     assert capsys.readouterr() == ("", "")  # the CLI's own parser says what is wrong
 
 
+def test_a_server_that_cannot_start_early_is_left_to_the_bringup(monkeypatch):
+    leases = []
+    pick = early.pick_domain_id
+
+    def picked(**kwargs):
+        leases.append(pick(**kwargs))
+        return leases[-1]
+
+    def refuse(env, modules):
+        raise OSError(24, "Too many open files")
+
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    monkeypatch.setattr(early, "pick_domain_id", picked)
+    monkeypatch.setattr(early, "start_server", refuse)
+    early.prestart(["run", "lip"])  # no traceback: the bringup starts its own, or says why
+    assert early._early is None and _server_pid() is None
+    assert len(leases) == 1 and not leases[0].held
+
+
 def test_a_run_refused_for_bad_input_leaves_no_fork_server(tmp_path):
     from gra_ros.env import pick_domain_id
 

@@ -140,10 +140,12 @@ def prestart(argv: list[str]) -> None:
         else:
             lease = pick_domain_id(note="gra-sil " + " ".join(argv))
             domain = int(lease)
-    except DomainError:
+        env, modules = child_env(domain), tuple(NODE_MODULES.values())
+        start_server(env, modules)
+    except (DomainError, OSError):  # the bringup meets the same problem and names it
+        if lease is not None:
+            lease.release()
         return
-    env, modules = child_env(domain), tuple(NODE_MODULES.values())
-    start_server(env, modules)
     _early = _Early(env, modules, lease)
 
 
