@@ -237,3 +237,34 @@ def test_the_bringup_prints_the_command_of_each_external_node(tmp_path):
             parsed.no_inject_service) == (str(tmp_path / "lip.yaml"), "sof", 123, 2.0,
                                           "realtime", True)
     assert "--no-inject-service" not in join_command("observer", tmp_path, opts, 1)
+
+
+def test_a_failed_runs_nodes_are_given_their_stop_time_from_the_sigterm(tmp_path):
+    """A node that ignores SIGTERM is killed NODE_STOP_S after the signal, while the recorder
+    closes the bag, not NODE_STOP_S after the recorder is done: a killed peer can hold up both
+    (each send to its shared-memory port waits on the lock it died with)."""
+    from types import SimpleNamespace
+
+    from gra_sil.supervisor import NODE_STOP_S, RunEnd, Supervisor
+
+    stuck = NodeProcess("faults", [sys.executable, "-c", _STUCK], os.environ,
+                        tmp_path / "faults.log")
+    try:
+        assert _wait_for(tmp_path / "faults.log", "up")
+        closing = 0.8 * NODE_STOP_S
+
+        def slow_recorder(end):
+            time.sleep(closing)
+            return end
+
+        sup = SimpleNamespace(procs={"faults": stuck}, _stop_recorder=slow_recorder)
+        sup._signal_nodes = lambda end: Supervisor._signal_nodes(sup, end)
+        end = RunEnd("node-killed", "observer", "killed by SIGKILL")
+        start = time.monotonic()
+        assert Supervisor.stop(sup, end) is end
+        took = time.monotonic() - start
+    finally:
+        stuck.popen.kill()
+        stuck.stop()
+    assert stuck.popen.returncode == -9  # SIGTERM ignored: killed
+    assert NODE_STOP_S - 0.05 <= took < NODE_STOP_S + 0.5 * closing, took

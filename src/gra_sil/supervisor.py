@@ -345,11 +345,17 @@ class Supervisor:
         nodes = [self.procs[n] for n in NODES if n in self.procs]
         if end.failed:
             self._signal_nodes(end)
+            # NODE_STOP_S from the SIGTERM, while the recorder closes the bag, not after it: a
+            # process killed while it held its shared-memory port's lock holds up the sends to
+            # that port (a timed lock in Fast DDS's SHM transport, seen with gdb) in the
+            # recorder and in a node alike, about 1 s each; one after the other, 2.2 s
+            reap_by = time.monotonic() + NODE_STOP_S
         else:
             self.ros.spin_until(lambda: all(self.diagnostics.get(n, {}).get("final") == "true"
                                             for n in NODES), 1.0)
+            reap_by = math.inf  # finished: each node exits once its data are acknowledged
         end = self._stop_recorder(end)
-        reap(nodes, NODE_STOP_S)
+        reap(nodes, min(NODE_STOP_S, max(0.0, reap_by - time.monotonic())))
         return end
 
     def _signal_nodes(self, end: RunEnd) -> None:
