@@ -111,14 +111,25 @@ def _environ(pid: int) -> list[bytes]:
     return Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
 
 
+def _server_environ(pid: int, timeout: float = 30.0) -> list[bytes]:
+    """The fork server's environment once it runs its own interpreter: between its fork and
+    its exec, ``/proc/<pid>/environ`` reads empty."""
+    deadline = time.monotonic() + timeout
+    while b"multiprocessing.forkserver" not in Path(f"/proc/{pid}/cmdline").read_bytes():
+        assert time.monotonic() < deadline, "the fork server never started its interpreter"
+        time.sleep(0.01)
+    return _environ(pid)
+
+
 def test_early_server_has_the_runs_environment_and_is_stopped_when_no_run_takes_it(monkeypatch):
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
     early.prestart(["run", "lip", "--quiet"])
     try:
         lease, pid = early._early.lease, _server_pid()
         assert lease is not None and lease.held and pid is not None
-        assert f"ROS_DOMAIN_ID={int(lease)}".encode() in _environ(pid)
-        assert b"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in _environ(pid)
+        environ = _server_environ(pid)
+        assert f"ROS_DOMAIN_ID={int(lease)}".encode() in environ
+        assert b"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in environ
         assert "ROS_DOMAIN_ID" not in os.environ  # the server's environment only
     finally:
         early.discard()
