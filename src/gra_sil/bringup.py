@@ -136,11 +136,13 @@ def default_bag_path(scenario: Scenario, controller: str) -> Path:
 def run_graph(opts: RunOptions) -> RunReport:
     """Run one scenario through the node graph; see the module docstring.
 
-    Every check comes before any file is touched or process started: the options, the
+    Every check comes before any file is touched or node started: the options, the
     scenario, the bag path, the models (built once, the step rate checked against their
     modes), the designs when the scenario departs from the tested defaults, and the domain
     (an explicit id takes the lease lock, :func:`gra_ros.env.claim_domain_id`, and is refused
-    when another gra-sil bringup is live on it).
+    when another gra-sil bringup is live on it).  Only the fork server may run already
+    (:mod:`gra_sil.early`, importing modules); a run that fails a check never takes it, and
+    the entry point stops it.
 
     Raises
     ------
