@@ -54,7 +54,7 @@ from gra_ros.realtime import (
     fifo_thread,
     parse_cpus,
 )
-from gra_sil.early import CONTAINER, child_env, explicit_env_domain, take_lease
+from gra_sil.early import CONTAINER, child_env, named_domain, take_lease
 from gra_sil.early import NODE_MODULES as MODULES
 from gra_sil.external import check_external
 from gra_sil.loop import build_runtimes, checked_models, schedule_faults
@@ -178,7 +178,7 @@ def run_graph(opts: RunOptions) -> RunReport:
                          inject_service=opts.inject_service, stall_s=_stall_limit(opts, scenario),
                          composed=NODES if opts.compose else ())
         # A leased id had no bound port; on an explicit one, participants mean: listen.
-        explicit = opts.domain_id is not None or explicit_env_domain()
+        explicit = named_domain(opts.domain_id) is not None
         probe = explicit and domain_has_participants(domain)
         # The nodes' priority: its DDS threads, started in here, inherit it.
         # The fork server first: it imports the nodes' modules while the bringup starts.
@@ -308,14 +308,12 @@ def _choose_domain(domain_id: int | None, note: str) -> tuple[int, DomainLease |
     DomainError
         Naming ``--domain`` or ``ROS_DOMAIN_ID`` when the id is invalid or in use.
     """
-    if domain_id is not None:
-        source, value = "--domain", domain_id
-    elif explicit_env_domain():
-        source, value = "ROS_DOMAIN_ID", os.environ["ROS_DOMAIN_ID"]
-    else:
+    named = named_domain(domain_id)
+    if named is None:
         # the one gra_sil.early leased at the command's start, if it did
         lease = take_lease() or pick_domain_id(note=note)
         return int(lease), lease
+    source, value = named
     try:
         domain = validate_domain_id(value)
     except DomainError as exc:

@@ -53,9 +53,15 @@ def child_env(domain: int, discovery_range: str = "LOCALHOST") -> dict[str, str]
     return env
 
 
-def explicit_env_domain() -> bool:
-    """Whether the user's ``ROS_DOMAIN_ID`` names a domain (unset, empty and 0 do not)."""
-    return bool(os.environ.get("ROS_DOMAIN_ID", "").strip().lstrip("0"))
+def named_domain(asked: object | None) -> tuple[str, object] | None:
+    """The domain the user named, as ``(where, value)``, not yet validated: the ``--domain``
+    option ``asked``, else ``ROS_DOMAIN_ID`` (unset, empty and 0 name none); ``None``: the
+    run leases a free one."""
+    if asked is not None:
+        return "--domain", asked
+    if os.environ.get("ROS_DOMAIN_ID", "").strip().lstrip("0"):
+        return "ROS_DOMAIN_ID", os.environ["ROS_DOMAIN_ID"]
+    return None
 
 
 def start_server(env: Mapping[str, str], modules: Iterable[str]) -> None:
@@ -131,12 +137,10 @@ def prestart(argv: list[str]) -> None:
         asked = parser.parse_known_args(argv[1:])[0].domain
     except argparse.ArgumentError:  # e.g. --domain without a value: the CLI will say so
         return
-    lease = None
+    lease, named = None, named_domain(asked)
     try:
-        if asked is not None:
-            domain = validate_domain_id(asked)
-        elif explicit_env_domain():
-            domain = validate_domain_id(os.environ["ROS_DOMAIN_ID"])
+        if named is not None:
+            domain = validate_domain_id(named[1])
         else:
             lease = pick_domain_id(note="gra-sil " + " ".join(argv))
             domain = int(lease)
