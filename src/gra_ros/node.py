@@ -515,6 +515,10 @@ def run_nodes(factories: Sequence[Callable[[], GraNode]], argv: list[str] | None
             return EXIT_SETUP
         executor = EventsExecutor()
         for node in nodes:
+            # rclpy finds each log call's caller with inspect, which on a process's first call
+            # indexes every loaded module's file: 17-40 ms, measured; paid here and not at a
+            # step (the finish's log stalled the realtime chain's last periods).
+            node.get_logger().info("built: waiting at the start barrier")
             node.lock_parameters()
             node.defer_finish = len(nodes) > 1
             executor.add_node(node)
