@@ -69,7 +69,8 @@ def loop_speed(sc, models, controller: str, repeat: int) -> float:
 
 def runtimes_p50(sc, models, repeat: int = 1) -> float:
     """p50 (s) of one FTC step of the four runtimes together, stepped as ``run`` does (the
-    observer's diagnosis row to the controller), the best of ``repeat`` runs."""
+    observer's diagnosis row to the controller at the next step), the best of ``repeat``
+    runs."""
     from gra_sil.loop import build_runtimes, schedule_faults
 
     best = math.inf
@@ -77,13 +78,14 @@ def runtimes_p50(sc, models, repeat: int = 1) -> float:
         plant, faults, observer, ctrl = build_runtimes(sc, "ftc", models)
         schedule_faults(faults, sc)
         times = np.empty(sc.n_steps)
-        command = reference = None
+        command = reference = diagnosis = None
         clock = time.perf_counter
         for k in range(sc.n_steps):
             start = clock()
             sensors = plant.output_rows()[0]
             state, estimates = observer.on_inputs(sensors, command, reference)
-            command, reference = ctrl.on_estimates(sensors, state, estimates, observer.diag_row)
+            command, reference = ctrl.on_estimates(sensors, state, estimates, diagnosis)
+            diagnosis = observer.diagnose()
             deflection, _ = faults.on_command(command)
             plant.advance(deflection)
             times[k] = clock() - start

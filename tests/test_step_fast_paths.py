@@ -28,14 +28,14 @@ def lip():
     plant, faults, observer, ctrl = build_runtimes(sc, "ftc")
     schedule_faults(faults, sc)
     rows = []
-    command = reference = None
+    command = reference = diag = None
     for _ in range(sc.n_steps):
         sensors = plant.output_rows()[0]
         prev = (command, reference)
         state, est = observer.on_inputs(sensors, command, reference)
-        diag = observer.diagnosis_row()
         command, reference = ctrl.on_estimates(sensors, state, est, diag)
         rows.append((sensors, prev, state, est, diag, command, reference))
+        diag = observer.diagnosis_row()
         plant.advance(faults.on_command(command)[0])
     return sc, rows
 
@@ -48,7 +48,7 @@ def test_ftc_rows_path_is_the_checked_step_bit_for_bit(lip):
     twin = ControllerRuntime(sc, plant_models(sc)[0], "ftc").core
     for k, (sensors, _, state, est, diag, command, reference) in enumerate(rows):
         u, ref = twin.step(k, sensors[2:].copy(), state[2:].copy(), est[2:5].tolist(),
-                           est[5:].tolist(), diag[2:].copy())
+                           est[5:].tolist(), None if diag is None else diag[2:].copy())
         np.testing.assert_array_equal(command[2:], u)
         np.testing.assert_array_equal(reference[2:], ref)
         assert command[0] == reference[0] == k and command[1] == sensors[1]
@@ -164,3 +164,40 @@ def test_plant_takes_a_row_of_any_numeric_type():
     with pytest.raises(ValueError):
         c.output_rows()
         c.advance(np.array([1.0, sc.dt, 0.0, 0.0]))  # two deflections: refused by the copy
+
+
+def test_the_estimates_do_not_depend_on_taking_the_diagnosis(lip):
+    """The diagnoser is stepped at the next step's inputs when ``diagnose`` is not called:
+    the same estimates, and the same diagnosis once it is asked for."""
+    sc, rows = lip
+    from gra_observer.runtime import ObserverRuntime
+    from gra_plant.runtime import plant_models
+
+    nominal = plant_models(sc)[0]
+    taken, lazy = ObserverRuntime(sc, nominal), ObserverRuntime(sc, nominal)
+    for k, (sensors, (command, reference), state, est, _, _, _) in enumerate(rows):
+        for obs in (taken, lazy):
+            got_state, got_est = obs.on_inputs(sensors, command, reference)
+            np.testing.assert_array_equal(got_state, state)
+            np.testing.assert_array_equal(got_est, est)
+        row = taken.diagnose()
+        assert row[0] == k
+        assert taken.diagnose() is row  # once per step: a second call gives the same row
+    np.testing.assert_array_equal(lazy.diagnosis_row(), taken.diagnose())
+    assert taken.diagnoser.kind == lazy.diagnoser.kind != 0  # the lock is identified
+
+
+def test_the_controller_takes_the_diagnosis_of_the_step_before(lip):
+    sc, rows = lip
+    from gra_controller.runtime import ControllerRuntime
+    from gra_plant.runtime import plant_models
+
+    ctrl = ControllerRuntime(sc, plant_models(sc)[0], "ftc")
+    sensors, _, state, est, diag, _, _ = rows[0]
+    assert diag is None  # none before step 0
+    ctrl.on_estimates(sensors, state, est, None)
+    sensors, _, state, est, _, _, _ = rows[1]
+    same_step = rows[2][4]  # the row of step 1, which step 2 takes
+    assert same_step[0] == 1
+    with pytest.raises(StepError, match="observer/diagnosis: expected step 0, got 1"):
+        ctrl.on_estimates(sensors, state, est, same_step)

@@ -21,7 +21,7 @@ class ControllerNode(GraNode):
     def __init__(self) -> None:
         super().__init__(
             "controller", {SENSORS.key: 0, OBSERVER_STATE.key: 0, OBSERVER_FAULTS.key: 0,
-                           OBSERVER_DIAGNOSIS.key: 0}
+                           OBSERVER_DIAGNOSIS.key: -1}
         )
         self.declare_parameter("mode", "ftc", param_descriptor("ftc | sof | ol"))
         mode = self.get_parameter("mode").value
@@ -35,7 +35,7 @@ class ControllerNode(GraNode):
     def on_step(self, step: int, rows: dict[str, np.ndarray]) -> None:
         command, reference = self.runtime.on_estimates(
             rows[SENSORS.key], rows[OBSERVER_STATE.key], rows[OBSERVER_FAULTS.key],
-            rows[OBSERVER_DIAGNOSIS.key]
+            rows.get(OBSERVER_DIAGNOSIS.key)
         )
         self.publish(COMMAND, command, COMMAND.columns())
         self.publish(REFERENCE, reference, REFERENCE.columns())

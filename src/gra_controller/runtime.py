@@ -66,8 +66,9 @@ class ControllerRuntime:
     def on_estimates(self, sensors_row: np.ndarray, state_row: np.ndarray,
                      faults_row: np.ndarray, diagnosis_row: np.ndarray | None = None
                      ) -> tuple[np.ndarray, np.ndarray]:
-        """Command and reference rows for the current step; the FTC also takes the observer's
-        diagnosis row of the step (an identified OFC is countered)."""
+        """Command and reference rows for the current step k; the FTC also takes the observer's
+        diagnosis row of step k - 1 (``None`` at step 0): an identified OFC is countered from
+        the next control update on (:class:`gra_observer.runtime.ObserverRuntime`)."""
         k = self.k
         if sensors_row[0] != k or state_row[0] != k or faults_row[0] != k:
             for topic, row in ((SENSORS, sensors_row), (OBSERVER_STATE, state_row),
@@ -75,8 +76,8 @@ class ControllerRuntime:
                 check_step(topic, row, k)
         t = float(sensors_row[1])
         if self.mode == "ftc":
-            if diagnosis_row is not None:
-                check_step(OBSERVER_DIAGNOSIS, diagnosis_row, k)
+            if diagnosis_row is not None and diagnosis_row[0] != k - 1:
+                check_step(OBSERVER_DIAGNOSIS, diagnosis_row, k - 1)
             # Rows in, rows out: the FTC checks and slices them itself (FTCController.step_rows).
             command, reference = self.core.step_rows(k, t, sensors_row, state_row, faults_row,
                                                      diagnosis_row)

@@ -1,8 +1,8 @@
 """Observer node: adaptive unknown-input observer with fault estimation (Eqs. 7-13, 20-21).
 
 Step k uses sensors_k, command_{k-1} and the integral states x_c the controller reported with
-reference_{k-1}; publishes the state estimate, the fault estimates and the diagnosis (kind,
-size, confidence and detection time per surface).
+reference_{k-1}; publishes the state estimate and the fault estimates, then the diagnosis (kind,
+size, confidence and detection time per surface), which the controller takes at step k + 1.
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ class ObserverNode(GraNode):
         )
         self.publish(OBSERVER_STATE, state, self.state_fields)
         self.publish(OBSERVER_FAULTS, faults, OBSERVER_FAULTS.columns())
-        self.publish(OBSERVER_DIAGNOSIS, self.runtime.diagnosis_row(),
-                     OBSERVER_DIAGNOSIS.columns())
+        # After the estimates: the controller takes this row at the next step, so the bank's
+        # evaluation runs while the chain computes this one (ObserverRuntime).
+        self.publish(OBSERVER_DIAGNOSIS, self.runtime.diagnose(), OBSERVER_DIAGNOSIS.columns())
 
     def status(self) -> dict[str, str]:
         return self.runtime.status()

@@ -23,7 +23,15 @@ class ObserverRuntime:
     Step k takes sensors_k, and command_{k-1} and reference_{k-1} (for the integral states
     x_c the controller integrates); both are ``None`` at step 0.  Besides the state and fault
     estimates it identifies the faults (:mod:`gra_observer.diagnosis`; the scenario's
-    ``observer.diagnosis`` section sets it up): :meth:`diagnosis_row` after each step.
+    ``observer.diagnosis`` section sets it up): :meth:`diagnose` after :meth:`on_inputs`
+    gives the step's diagnosis row.
+
+    The diagnosis is a step of its own because its consumer, the FTC's OFC counter, takes the
+    row of step k - 1 at step k (a fault-identification decision applied at the next control
+    update): the node publishes the estimates first, and the bank's evaluations (a few ms,
+    every few steps) run while the controller computes the step, off the chain's deadline.
+    A caller that never calls :meth:`diagnose` still has the diagnoser stepped, at the next
+    :meth:`on_inputs`, so the estimates do not depend on it.
     """
 
     def __init__(self, scenario: Scenario, nominal: StateSpaceModel,
@@ -45,10 +53,15 @@ class ObserverRuntime:
         self._x_c0 = np.zeros(len(_XC))
         self._last_l = [1.0] * len(SURFACES)
         self._last_fa = [0.0] * len(SURFACES)
+        #: (step, t) of the step :meth:`on_inputs` took whose diagnosis is not taken yet.
+        self._undiagnosed: tuple[int, float] | None = None
+        self._known: list[float] | None = None
 
     def on_inputs(self, sensors_row: np.ndarray, command_prev: np.ndarray | None,
                   reference_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """State-estimate and fault-estimate rows for the current step."""
+        """State-estimate and fault-estimate rows for the current step (Eqs. 7-13, 20-21)."""
+        if self._undiagnosed is not None:
+            self.diagnose()
         k = self.k
         if sensors_row[0] != k:
             check_step(SENSORS, sensors_row, k)
@@ -70,17 +83,30 @@ class ObserverRuntime:
         core.advance(sensors_row[2:], x_c, u_prev, out=state[2:])
         l_hat, fa_hat = core.estimates()
         self._last_l, self._last_fa = l_hat, fa_hat
-        if k > 0:
-            self.diagnoser.step(t_prev, core._d_hat, core._u_h, known)
-        diag = self.diag_row
-        diag[0], diag[1] = k, t
-        diag[2:] = self.diagnoser.row()
+        self._known = known
+        self._undiagnosed = (k, t)
         self.k += 1
         return state, np.array([k, t, *l_hat, *fa_hat])
 
+    def diagnose(self) -> np.ndarray:
+        """Step the diagnoser with the step :meth:`on_inputs` took last (its ``d_hat`` and
+        ``u_h``, unchanged until the next step) and return that step's diagnosis row: the
+        runtime's own buffer, overwritten by the next :meth:`diagnose`.  Once per step; a
+        second call returns the same row."""
+        if self._undiagnosed is not None:
+            k, t = self._undiagnosed
+            self._undiagnosed = None
+            if k > 0:
+                core = self.core
+                self.diagnoser.step(t - self.scenario.dt, core._d_hat, core._u_h, self._known)
+            diag = self.diag_row
+            diag[0], diag[1] = k, t
+            diag[2:] = self.diagnoser.row()
+        return self.diag_row
+
     def diagnosis_row(self) -> np.ndarray:
-        """The ``/gra/observer/diagnosis`` row of the last step (a copy)."""
-        return self.diag_row.copy()
+        """The ``/gra/observer/diagnosis`` row of the last step (a copy; :meth:`diagnose`)."""
+        return self.diagnose().copy()
 
     def status(self) -> dict[str, str]:
         """Estimator status for /diagnostics: the current fault estimates and diagnosis."""
