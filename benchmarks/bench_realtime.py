@@ -14,6 +14,11 @@ Figures per run, from the plant's final report in the bag:
 * step-start jitter p99 and max (how late a timer tick ran);
 * sensor-to-deflection latency p50, p99 and max (the chain observer -> controller -> faults).
 
+Before the graph at each rate, the machine's own floor (:mod:`platform_timer`): a bare
+SCHED_FIFO loop per CPU that only sleeps to the same rate's deadlines, for the same time.  Its
+worst wake-up is shown against the period: a wake-up later than a period would be a deadline
+that no graph could have met on this machine.
+
 Usage: ``python benchmarks/bench_realtime.py [--seconds 60] [--rates 200,500,1000]``.
 """
 
@@ -23,6 +28,7 @@ import argparse
 import sys
 from pathlib import Path
 
+import platform_timer
 from table import emit
 
 
@@ -55,7 +61,18 @@ def main() -> int:
     print(f"200 Hz, normal scheduling: {base['missed']:.0f} of {base['steps']:.0f} steps missed "
           f"({base['overruns_pct']:.3f} %), jitter p99 {base['jitter_p99']:.3f} ms, latency "
           f"p99 {base['latency_p99']:.3f} ms", flush=True)
+    floors = {}
     for rate, compose in ((float(r), c) for r in args.rates.split(",") for c in (False, True)):
+        if rate not in floors:
+            floors[rate] = floor = platform_timer.measure(rate, args.seconds)
+            print(f"{rate:g} Hz, bare SCHED_FIFO timer on every CPU (no graph): "
+                  f"{floor['over_period']} of {floor['wakeups']} wake-ups later than a period, "
+                  f"late p99 {floor['p99_ms']:.3f} ms, max {floor['max_ms']:.2f} ms, steal "
+                  f"{floor['steal_ms']:.0f} ms", flush=True)
+            emit("realtime", f"{rate:g} Hz, bare timer (no graph): worst wake-up",
+                 floor["max_ms"], "ms", "the period", 1e3 / rate, higher_is_better=False,
+                 note=f"{floor['over_period']} of {floor['wakeups']} later than a period; "
+                      f"p99 {floor['p99_ms']:.3f} ms")
         got = realtime_run(rate, args.seconds, priority=None, compose=compose)
         how = f"{rate:g} Hz{', --compose' if compose else ''}"
         print(f"{how}, SCHED_FIFO: {got['missed']:.0f} of {got['steps']:.0f} steps missed "
