@@ -2,8 +2,8 @@
 
 Lockstep (default): publish step k's sensors, loads, state, gust and ``/clock``; advance when
 deflection_k arrives; repeat.  ``speed`` > 0 paces lockstep to that multiple of real time.
-Realtime: step on a wall-clock timer at the fixed rate; when deflection_k is late, hold the last
-deflection and count an overrun.
+Realtime: step on a wall-clock timer at the fixed rate, from the arrival of deflection_0 (the
+loop closed once); when deflection_k is late, hold the last deflection and count an overrun.
 
 The plant also times the loop as the bench sees it, on ``/diagnostics``: the sensor-to-
 deflection latency (from publishing sensors_k to receiving deflection_k: the whole chain of
@@ -80,9 +80,10 @@ class PlantNode(GraNode):
             f"{self.scenario.rate:g} Hz, clock {self.clock_mode}"
         )
         self._publish_outputs()
-        if self.clock_mode == "realtime":
-            self._timer.reset()
-            self._wall0 = time.perf_counter()  # the timer's grid starts at its reset
+        # Realtime: the timer's grid starts when deflection_0 arrives (on_step), not here.
+        # Started here, it held the first one to four steps of most runs: deflection_0 was
+        # handed to the plant 19 ms after the fault node sent it, with _1 to _3 (one run
+        # instrumented); once the loop has closed once, it holds its period.
 
     def _publish_outputs(self) -> None:
         rt = self.runtime
@@ -111,6 +112,9 @@ class PlantNode(GraNode):
         if self.clock_mode == "realtime":
             self._held = np.asarray(row[2:5], dtype=float)
             self._latest[step] = self._held
+            if step == 0:  # the loop has closed once: the grid starts (tick)
+                self._timer.reset()
+                self._wall0 = time.perf_counter()  # the timer's grid starts at its reset
             return
         self.runtime.advance(row)
         if self.runtime.k < self.scenario.n_steps:
