@@ -77,6 +77,21 @@ def test_key_follows_the_content(toy_dm, cache_dir):
     assert cache.code_fingerprint(("gra_observer.uio",)) != cache.code_fingerprint(())
 
 
+def test_the_key_follows_the_blas_threads(monkeypatch):
+    """A design computed with another BLAS thread count rounds differently: never served."""
+    keys = {}
+    for threads in ("1", "2", None):
+        if threads is None:
+            monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+        else:
+            monkeypatch.setenv("OPENBLAS_NUM_THREADS", threads)
+        cache.code_fingerprint.cache_clear()
+        keys[threads] = cache.code_fingerprint(("gra_observer.uio",))
+    cache.code_fingerprint.cache_clear()
+    assert len(set(keys.values())) == 3, keys
+    assert "cpus=" in cache.blas_setting()
+
+
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "foreign", "empty"])
 def test_a_bad_entry_is_ignored_and_rewritten(toy_dm, cache_dir, damage):
     fresh = design_observer(toy_dm, DT)

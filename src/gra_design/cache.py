@@ -6,9 +6,10 @@ hashed from their *content*:
 * the design model (the aircraft matrices and names it was derived from, the measured set, the
   servo: :func:`model_fingerprint`);
 * the design parameters (every field of the parameter dataclass) and the step ``dt``;
-* :data:`FORMAT_VERSION`, the numpy and scipy versions, the machine type, and the source text
-  of the modules that compute the design (:func:`code_fingerprint`): editing the design code
-  invalidates its entries instead of silently serving stale numbers.
+* :data:`FORMAT_VERSION`, the numpy and scipy versions, the machine type, the BLAS's thread
+  settings and CPU model (:func:`blas_setting`), and the source text of the modules that
+  compute the design (:func:`code_fingerprint`): editing the design code invalidates its
+  entries instead of silently serving stale numbers.
 
 A cached design is bit-identical to a fresh one: arrays are stored as their float64 bytes,
 every other number through ``repr`` (which round-trips exactly).  Arrays loaded from the cache
@@ -115,8 +116,32 @@ def code_fingerprint(modules: tuple[str, ...]) -> str:
             h.update(Path(path).read_bytes())
     # The installed version, without importing scipy (0.1 s a process that may not need it).
     h.update(f"{FORMAT_VERSION}|{np.__version__}|{importlib.metadata.version('scipy')}|"
-             f"{platform.machine()}".encode())
+             f"{platform.machine()}|{blas_setting()}".encode())
     return h.hexdigest()
+
+
+def blas_setting() -> str:
+    """What the BLAS's rounding depends on besides the code: its thread counts (as the
+    environment sets them; OpenBLAS takes one per CPU when unset) and the CPU model (its
+    kernels).  A design computed with two BLAS threads differs from the one-thread design in
+    the last bits, and the adaptive law carries that into the loads: the LIP case's FTC peak
+    RBM came out 583.35 kN*m against 583.29 (measured), so the cache must not serve one as
+    the other."""
+    threads = "|".join(f"{name}={os.environ.get(name, '')}"
+                       for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"))
+    return f"{threads}|cpus={os.cpu_count()}|{_cpu_model()}"
+
+
+@functools.lru_cache(maxsize=1)
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
 
 
 def model_fingerprint(design_model: Any) -> str:
