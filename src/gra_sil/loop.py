@@ -282,7 +282,7 @@ def run(
     on_estimates, on_command, advance = ctrl.on_estimates, faults.on_command, plant.advance
     command_prev: np.ndarray | None = None
     reference_prev: np.ndarray | None = None
-    diagnosis_prev: np.ndarray | None = None  # the controller takes step k - 1's, as the node
+    diagnosis: np.ndarray | None = None  # the controller takes step k - 1's, as the node does
     start = time.perf_counter()
     for k in range(n):
         if k in pending:
@@ -290,9 +290,9 @@ def run(
                 faults.inject(resolve_request(event, faults.now, scenario.rate, n))
         sensors, loads, state, gust = output_rows()
         obs_state, obs_faults = on_inputs(sensors, command_prev, reference_prev)
-        command, reference = on_estimates(sensors, obs_state, obs_faults, diagnosis_prev)
+        command, reference = on_estimates(sensors, obs_state, obs_faults, diagnosis)
         # diagnose's row is the observer's buffer, unchanged until the next step's diagnose
-        diagnosis_prev = diagnosis = diagnose()
+        diagnosis = diagnose()
         deflection, truth = on_command(command)
         advance(deflection)
         command_prev, reference_prev = command, reference
