@@ -121,14 +121,14 @@ def code_fingerprint(modules: tuple[str, ...]) -> str:
 
 
 def blas_setting() -> str:
-    """What the BLAS's rounding depends on besides the code: its thread counts (as the
-    environment sets them; OpenBLAS takes one per CPU when unset) and the CPU model (its
-    kernels).  A design computed with two BLAS threads differs from the one-thread design in
-    the last bits, and the adaptive law carries that into the loads: the LIP case's FTC peak
-    RBM came out 583.35 kN*m against 583.29 (measured), so the cache must not serve one as
-    the other."""
-    threads = "|".join(f"{name}={os.environ.get(name, '')}"
-                       for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"))
+    """What the BLAS's rounding depends on besides the code: its thread counts (every
+    ``*_NUM_THREADS`` variable the environment sets: OpenBLAS, OpenMP, MKL; OpenBLAS takes
+    one per CPU when unset) and the CPU model (its kernels).  A design computed with two BLAS
+    threads differs from the one-thread design in the last bits, and the adaptive law carries
+    that into the loads: the LIP case's FTC peak RBM came out 583.35 kN*m against 583.29
+    (measured), so the cache must not serve one as the other."""
+    threads = "|".join(f"{name}={value}" for name, value in sorted(os.environ.items())
+                       if name.endswith("_NUM_THREADS"))
     return f"{threads}|cpus={os.cpu_count()}|{_cpu_model()}"
 
 
