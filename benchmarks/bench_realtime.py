@@ -68,7 +68,7 @@ def main() -> int:
             print(f"{rate:g} Hz, bare SCHED_FIFO timer on every CPU (no graph): "
                   f"{floor['over_period']} of {floor['wakeups']} wake-ups later than a period, "
                   f"late p99 {floor['p99_ms']:.3f} ms, max {floor['max_ms']:.2f} ms, steal "
-                  f"{floor['steal_ms']:.0f} ms", flush=True)
+                  f"{floor['steal_ms']:.0f} ms{platform_timer.refused_note(floor)}", flush=True)
             emit("realtime", f"{rate:g} Hz, bare timer (no graph): worst wake-up",
                  floor["max_ms"], "ms", "the period", 1e3 / rate, higher_is_better=False,
                  note=f"{floor['over_period']} of {floor['wakeups']} later than a period; "

@@ -103,6 +103,12 @@ def measure(rate: float, seconds: float, priority: int | None = None) -> dict:
     }
 
 
+def refused_note(got: dict) -> str:
+    """`` (refused: ...)`` when the OS refused part of the set-up, else empty: without FIFO
+    priority or pinning the floor is not the realtime runs' floor."""
+    return f" (refused: {'; '.join(got['refused'])})" if got["refused"] else ""
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
@@ -118,9 +124,7 @@ def main() -> int:
               f"{got['wakeups']} wake-ups, late p50 {got['p50_ms']:.3f} ms, p99 "
               f"{got['p99_ms']:.3f} ms, max {got['max_ms']:.2f} ms; later than half a "
               f"period {got['over_half_period']}, than a period {got['over_period']}; "
-              f"steal {got['steal_ms']:.0f} ms"
-              + (f" (refused: {'; '.join(got['refused'])})" if got["refused"] else ""),
-              flush=True)
+              f"steal {got['steal_ms']:.0f} ms{refused_note(got)}", flush=True)
     return 0
 
 
