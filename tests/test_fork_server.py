@@ -246,3 +246,27 @@ def test_a_node_built_in_the_fork_server_imports_nothing_of_its_own(tmp_path, do
         "gra_", "rosidl", "lark", "mcap", "lz4", "zstandard", "scipy", "importlib.metadata"))
         or "_s__rosidl_typesupport" in m or ".msg." in m or ".srv." in m]
     assert not late, f"imported while the nodes were built: {late}"
+
+
+_UNGUARDED_SCRIPT = """
+import sys
+from gra_sil.bringup import RunOptions, run_graph
+from gra_bag.reader import read_bag
+
+report = run_graph(RunOptions(scenario="lip", duration=0.5, bag=sys.argv[1], progress=False))
+print("steps", read_bag(sys.argv[1]).counts["/gra/plant/loads"])
+"""
+
+
+@pytest.mark.graph
+def test_a_script_without_a_main_guard_can_run_the_graph(tmp_path, domain):
+    """multiprocessing runs the caller's main script again in every child it starts from the
+    fork server; a script calling the bringup at its top level then started a run inside each
+    node, and every node failed at start-up with nothing in its log."""
+    script = tmp_path / "unguarded.py"
+    script.write_text(_UNGUARDED_SCRIPT)
+    bag = tmp_path / "run.mcap"
+    done = subprocess.run([sys.executable, str(script), str(bag)], capture_output=True,
+                          text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["steps", "100"], done.stdout

@@ -169,6 +169,28 @@ def _drop_server_fds() -> None:
             setattr(owner, attr, None)
 
 
+@contextlib.contextmanager
+def _main_not_rerun() -> Iterator[None]:
+    """While a child is started from the fork server, hide the main script from
+    multiprocessing, which otherwise runs it again in the child (as ``__mp_main__``) so that
+    a target defined there can be unpickled.  The target here is :func:`_forked_main`, and a
+    node needs nothing of the caller's script; a script that calls the bringup without an
+    ``if __name__ == "__main__"`` guard would otherwise start a second run inside every
+    node, which failed at start-up with no line in the node's log."""
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    hidden = {name: main.__dict__.pop(name) for name in ("__file__",) if name in main.__dict__}
+    spec = main.__dict__.get("__spec__")
+    main.__spec__ = None
+    try:
+        yield
+    finally:
+        main.__spec__ = spec
+        main.__dict__.update(hidden)
+
+
 class ForkedProcess:
     """The part of :class:`subprocess.Popen` the bringup uses, for a process forked from the
     fork server (:func:`fork_server`)."""
@@ -179,7 +201,8 @@ class ForkedProcess:
         module, args = cmd[2], list(cmd[3:])  # cmd: [sys.executable, "-m", module, *args]
         self._process = multiprocessing.get_context("forkserver").Process(
             target=_forked_main, args=(module, args, str(log_path)), name=module, daemon=True)
-        self._process.start()
+        with _main_not_rerun():
+            self._process.start()
         self.pid: int = self._process.pid
         self.args = list(cmd)
 
