@@ -5,9 +5,17 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup run test test-fast bench bench-stress bench-campaign-1000 lint clean
+.PHONY: setup bytecode run test test-fast bench bench-stress bench-campaign-1000 lint clean
 
-setup: $(STAMP)
+setup: $(STAMP) bytecode
+
+# The project is installed editable, so pip compiles none of its sources; where
+# PYTHONDONTWRITEBYTECODE is set (as on the machines here) Python then compiles every gra-sil
+# module again in each process that imports it, and the bringup, the fork server and every
+# test's run paid that at their start (step 0 of a run 1.35 -> 1.14 s, median of 6 alternating
+# runs). compileall writes what is missing or stale and is a no-op otherwise.
+bytecode: $(STAMP)
+	$(PY) -m compileall -q src bringup benchmarks >/dev/null
 
 IFACE_SRCS := $(shell find src/gra_interfaces -type f) scripts/build_interfaces.sh
 
@@ -24,27 +32,27 @@ $(STAMP): pyproject.toml Makefile $(IFACE_SRCS) tests/foxglove_client/package-lo
 
 # The main job: the model summary, then the paper's Section 5 (and the mid-flight case) through
 # the node graph, one bag per case and controller, then the replay comparison and its report.
-run: $(STAMP)
+run: $(STAMP) bytecode
 	$(VENV)/bin/gra-sil model
 	$(VENV)/bin/gra-sil reproduce --jobs 2
 
-test: $(STAMP)
+test: $(STAMP) bytecode
 	$(PY) -m ruff check src tests benchmarks bringup
 	$(PY) -m pytest -q
 
-# The fast tier: everything but the tests that start the ROS graph (under 30 s).
-test-fast: $(STAMP)
+# The fast tier: everything but the tests that start the ROS graph (100 s on 2026-12-25 here).
+test-fast: $(STAMP) bytecode
 	$(PY) -m ruff check src tests benchmarks bringup
 	$(PY) -m pytest -q -m "not graph"
 
-bench: $(STAMP)
+bench: $(STAMP) bytecode
 	$(PY) benchmarks/run_all.py
 
-bench-stress: $(STAMP)
+bench-stress: $(STAMP) bytecode
 	$(PY) benchmarks/run_all.py endings -- --runs 300
 
 # The 1,000-run campaign (bringup/campaigns/monte-carlo.yaml) on a LocalCluster of 2 workers.
-bench-campaign-1000: $(STAMP)
+bench-campaign-1000: $(STAMP) bytecode
 	$(PY) benchmarks/bench_campaign.py --thousand --workers 2
 
 lint: $(STAMP)
