@@ -58,7 +58,7 @@ from gra_bag import (
 )
 from gra_bag.writer import BagFullError
 from gra_contract.cdr import RowTimer
-from gra_contract.diagnostics import report_age
+from gra_contract.diagnostics import diagnostic_values, report_age
 from gra_contract.scenario import load_scenario
 from gra_contract.topics import (
     CLOCK_TOPIC,
@@ -194,7 +194,7 @@ class RecorderNode(Node):
         """How far behind the run a node's report says this recorder is (:attr:`pace`)."""
         now = time.time()
         for status in deserialize_message(raw, DiagnosticArray).status:
-            self.pace.update(report_age({kv.key: kv.value for kv in status.values}, now))
+            self.pace.update(report_age(diagnostic_values(status), now))
 
     def _subscribe(self, msg_type, type_name: str, topic: str, qos, is_row: bool):
         row_time = RowTimer()
