@@ -68,11 +68,9 @@ def ring(cycles: int, priority: int, extras: list[int] | None = None) -> tuple[f
         node = [sys.executable, str(HERE / "ring_node.py")]
         procs = []
         if extras:
-            # a session of its own, as the recorder has: its nice level is its group's
             procs.append(subprocess.Popen([*node, "tap", str(count),
                                            ",".join(map(str, extras)), "120", str(priority)],
-                                          env=env, stdout=subprocess.DEVNULL,
-                                          start_new_session=True))
+                                          env=env, stdout=subprocess.DEVNULL))
         procs += [
             subprocess.Popen([*node, str(i), str(count), str(cycles), "120", str(priority),
                               str(extras[i] if extras else 0)],

@@ -24,8 +24,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, String
 
 from gra_ros.messages import DATA_QOS, LATCHED_QOS
-from gra_ros.realtime import RealtimeSettings, YieldUntilBehind, apply_realtime, quiet_gc
-from gra_sil.bringup import RECORDER_NICE
+from gra_ros.realtime import RealtimeSettings, apply_realtime, quiet_gc
 
 
 def _extra_topic(index: int, k: int) -> str:
@@ -50,8 +49,6 @@ def tap(count: int, extras: list[int], width: int, priority: int) -> int:
     executor.add_node(node)
     if priority:
         apply_realtime(RealtimeSettings(priority=priority, lock_memory=True))
-    else:  # as the graph's recorder, which yields while it keeps up (a ring's tap always does)
-        YieldUntilBehind(RECORDER_NICE)
     quiet_gc()
     while rclpy.ok():
         executor.spin_once(timeout_sec=0.1)

@@ -1,15 +1,11 @@
 """Real-time process settings: parsing, validation, applying them to every thread, and the
-step loop leaving nothing for the garbage collector (so it may stay off); the recorder's nice
-level while it keeps up."""
+step loop leaving nothing for the garbage collector (so it may stay off)."""
 
 import gc
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import pytest
 
@@ -23,7 +19,6 @@ from gra_ros.realtime import (
     parse_cpus,
 )
 from gra_sil import loop
-from graphrun import finish, run_info, start_run
 
 
 def test_parse_cpus_reads_the_taskset_form():
@@ -206,108 +201,3 @@ def test_yield_to_graph_refuses_a_level_outside_0_to_19(nice):
 
     with pytest.raises(ValueError, match="nice: must be 0-19"):
         yield_to_graph(nice)
-
-
-_UNTIL_BEHIND = """
-import json, math, os
-from gra_ros.realtime import YieldUntilBehind
-os.setsid()  # a session leader, as every process of a run is
-calls = []
-def set_nice(level):
-    calls.append(level)
-    return not (level == 0 and calls.count(0) == 1)  # the first rejoin: EAGAIN, as the kernel may
-pace = YieldUntilBehind(10, behind_s=0.25, set_nice=set_nice)
-seen = [pace.yielding]
-for age in (0.05, math.nan, 0.2, 0.3, 0.4, 0.01, 0.02):
-    pace.update(age)
-    seen.append(pace.yielding)
-real = YieldUntilBehind(7)  # the kernel's own group level
-group = open("/proc/self/autogroup").read() if os.path.exists("/proc/self/autogroup") else ""
-print(json.dumps([calls, seen, pace.worst_s, pace.behind_at_s, pace.summary(), real.active,
-                  group]))
-"""
-
-
-def test_yield_until_behind_rejoins_at_0_once_behind_and_stays_there():
-    out = subprocess.run([sys.executable, "-c", _UNTIL_BEHIND], capture_output=True, text=True,
-                         check=True, timeout=60)
-    calls, seen, worst, behind_at, summary, real_active, group = json.loads(out.stdout)
-    # yields at the start; over 0.25 s it asks for 0 (refused once: asked again at the next
-    # age), and once there it never yields again, however fresh the work gets
-    assert calls == [10, 0, 0]
-    assert seen == [True, True, True, True, True, False, False, False]
-    assert worst == 0.4 and behind_at == 0.4
-    assert "at nice 10 until 0.40 s behind the run" in summary
-    if group:
-        assert real_active and group.split()[-1] == "7", group
-
-
-_SHARED_SESSION = """
-import json
-from gra_ros.realtime import YieldUntilBehind
-calls = []
-pace = YieldUntilBehind(10, set_nice=lambda level: calls.append(level) or True)
-pace.update(5.0)
-print(json.dumps([pace.active, pace.yielding, calls]))
-"""
-
-
-def test_yield_until_behind_leaves_a_process_that_shares_its_session_alone():
-    # a child of the test runner that does not call setsid: its session is the runner's
-    out = subprocess.run([sys.executable, "-c", _SHARED_SESSION], capture_output=True,
-                         text=True, check=True, timeout=60)
-    assert json.loads(out.stdout) == [False, False, []]
-
-
-@pytest.mark.parametrize(("nice", "behind", "match"), [
-    (-1, 0.25, "nice: must be 0-19, got -1"), (20, 0.25, "nice: must be 0-19, got 20"),
-    (10, 0.0, "behind_s: must be positive, got 0.0")])
-def test_yield_until_behind_refuses_bad_settings_naming_them(nice, behind, match):
-    from gra_ros.realtime import YieldUntilBehind
-
-    with pytest.raises(ValueError, match=match):
-        YieldUntilBehind(nice, behind)
-
-
-def _group_nice(pid: int) -> int | None:
-    """``pid``'s session group nice level (``/autogroup-N nice K``); None: no such file."""
-    try:
-        return int(Path(f"/proc/{pid}/autogroup").read_text().split()[-1])
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-@pytest.mark.graph
-def test_the_recorder_yields_to_the_nodes_until_it_falls_behind(tmp_path):
-    """The recorder runs at nice 10 (its session's group) while it keeps up, the nodes at 0;
-    stopped for 1.5 s, it finds itself behind by more than a second and runs at 0 from then
-    on; the bag has every message all the same."""
-    from gra_bag.reader import read_bag
-    from gra_recorder.node import BEHIND_S
-
-    bag = tmp_path / "yield.mcap"
-    proc, _, lease = start_run("normal", "ftc", bag, "--duration", "6", "--speed", "1")
-    try:
-        pids = run_info(bag)["pids"]
-        deadline = time.monotonic() + 30
-        while _group_nice(pids["recorder"]) != 10 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        levels = {name: _group_nice(pid) for name, pid in pids.items()}
-        if levels["recorder"] is None:
-            pytest.skip("no autogroup scheduling on this kernel (/proc/<pid>/autogroup)")
-        assert levels == {**dict.fromkeys(pids, 0), "recorder": 10}, levels
-        time.sleep(1.0)  # under way
-        os.kill(pids["recorder"], signal.SIGSTOP)
-        time.sleep(BEHIND_S + 0.5)
-        os.kill(pids["recorder"], signal.SIGCONT)
-        deadline = time.monotonic() + 10
-        while _group_nice(pids["recorder"]) != 0 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert _group_nice(pids["recorder"]) == 0
-    finally:
-        code, _, err = finish(proc, lease)
-    assert code == 0, err[-3000:]
-    log = (bag.with_suffix(".logs") / "recorder.log").read_text()
-    assert "recorder: at nice 10 until" in log and "then at 0" in log, log[-2000:]
-    data = read_bag(bag)
-    assert data.counts["/gra/plant/sensors"] == 1200 and not data.truncated

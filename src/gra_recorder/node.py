@@ -18,12 +18,6 @@ reached and the message count):
   received so far (``disk-full``, exit status :data:`~gra_ros.node.EXIT_DISK_FULL`).
 
 In each case the node first drains what is queued, for at most :data:`DRAIN_MAX_S`.
-
-Nothing in the run waits for the recorder, so under normal scheduling it runs at the ``nice``
-level the bringup gives it (its session's group): the nodes go first and it takes the CPU
-they leave.  The nodes' reports, which it records in the order they came, say how far behind
-the run it is; once that is more than :data:`BEHIND_S` it runs at 0 for the rest of the run
-(:class:`gra_ros.realtime.YieldUntilBehind`), so that its publishers' queues never fill.
 """
 
 from __future__ import annotations
@@ -43,7 +37,6 @@ from gra_interfaces.msg import FaultEvent
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
@@ -58,7 +51,6 @@ from gra_bag import (
 )
 from gra_bag.writer import BagFullError
 from gra_contract.cdr import RowTimer
-from gra_contract.diagnostics import diagnostic_values, report_age
 from gra_contract.scenario import load_scenario
 from gra_contract.topics import (
     CLOCK_TOPIC,
@@ -79,10 +71,8 @@ from gra_ros.node import (
     declare_realtime,
     exit_now,
     go_realtime,
-    param_descriptor,
     read_end_notice,
 )
-from gra_ros.realtime import YieldUntilBehind
 from gra_ros.shm import OrphanCleanup
 
 #: The drain after a stop ends after this long without a message.  In lockstep every node has
@@ -98,9 +88,6 @@ NOTICE_WAIT_S = 0.3
 FINISHED_QUIET_S = 0.02
 #: The drain never takes longer than this, even while messages keep coming.
 DRAIN_MAX_S = 0.5
-#: A recorder at a nice level runs at 0 once a report it takes is older than this (s): at 600
-#: steps/s, 600 samples of each writer's 5,000.  Alone it stayed within 0.12-0.26 s.
-BEHIND_S = 1.0
 
 
 class RecorderNode(Node):
@@ -112,10 +99,6 @@ class RecorderNode(Node):
         for name in ("rate", "duration", "speed"):
             self.declare_parameter(name, 0.0)
         self.realtime = declare_realtime(self)
-        self.declare_parameter("nice", 0, param_descriptor(
-            "nice level 0-19 while the recorder keeps up, under normal scheduling (0: as started)"))
-        #: The nice level's keeper, once the process is set up (:meth:`yield_to_graph`).
-        self.pace: YieldUntilBehind | None = None
         path = self.get_parameter("bag").value
         if not path:
             raise ValueError("parameter bag: a file path is required")
@@ -177,25 +160,6 @@ class RecorderNode(Node):
             np.savez(buf, **model.to_arrays())
             self.writer.add_attachment(name, buf.getvalue(), "application/x-npz")
 
-    def yield_to_graph(self) -> None:
-        """Take the ``nice`` level (unless the run is at a SCHED_FIFO priority, which every
-        process of it then shares: :func:`gra_sil.bringup.node_command`).
-
-        Raises
-        ------
-        ValueError
-            If ``nice`` is outside 0-19.
-        """
-        nice = int(self.get_parameter("nice").value)
-        if nice and not self.realtime.priority:
-            self.pace = YieldUntilBehind(nice, BEHIND_S)
-
-    def _pace(self, raw: bytes) -> None:
-        """How far behind the run a node's report says this recorder is (:attr:`pace`)."""
-        now = time.time()
-        for status in deserialize_message(raw, DiagnosticArray).status:
-            self.pace.update(report_age(diagnostic_values(status), now))
-
     def _subscribe(self, msg_type, type_name: str, topic: str, qos, is_row: bool):
         row_time = RowTimer()
 
@@ -206,8 +170,6 @@ class RecorderNode(Node):
             elif topic == CLOCK_TOPIC:
                 sec, nsec = struct.unpack_from("<iI", raw, 4)
                 self.sim_ns = sec * 1_000_000_000 + nsec
-            elif topic == DIAGNOSTICS_TOPIC and self.pace is not None:
-                self._pace(raw)
             if self.full is not None:
                 return
             try:
@@ -258,7 +220,6 @@ def main(argv: list[str] | None = None) -> int:
         node = RecorderNode()
         executor.add_node(node)
         go_realtime(node, node.realtime)
-        node.yield_to_graph()
         housekeeping = Housekeeping()  # not per message: 11 of them come per step
         while not stop and node.end is None and node.full is None:
             executor.spin_once(timeout_sec=0.05)
@@ -281,8 +242,6 @@ def main(argv: list[str] | None = None) -> int:
             # The peak after the close, which builds the summary (benchmarks/bench_flat.py).
             print(f"recorder: wrote {node.count} messages, peak RSS {_peak_rss_mib():.1f} MiB",
                   file=sys.stderr, flush=True)
-            if node.pace is not None and node.pace.active:
-                print(f"recorder: {node.pace.summary()}", file=sys.stderr, flush=True)
         release(node, executor)
         orphan.clean()
     if node is not None and node.full is not None:

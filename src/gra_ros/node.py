@@ -8,12 +8,12 @@ uses).  This base gives it what every node needs and nothing more:
 * a :class:`~gra_contract.lockstep.StepSync` that hands complete steps to ``on_step``;
 * the start barrier: a node announces itself on ``/gra/ready`` once every topic it publishes
   has all its subscribers matched, and the plant starts step 0 only when everyone has;
-* ``/diagnostics`` with compute-time percentiles, overruns, lost and repeated steps and the
-  wall clock, sent at least every :data:`HEARTBEAT_S` once the run is under way, so that the
-  bringup tells a hung node (silent) from one waiting for its inputs;
-* a fast ``spin_once`` main loop (DESIGN.md appendix: the events executor busy-loops) with
-  clean shutdown on SIGINT/SIGTERM: an exception raised because the shutdown began (a
-  publish after it) is part of stopping, not a failure.
+* ``/diagnostics`` with compute-time percentiles, overruns, lost and repeated steps, sent at
+  least every :data:`HEARTBEAT_S` once the run is under way, so that the bringup tells a hung
+  node (silent) from one waiting for its inputs;
+* a fast ``spin_once`` main loop (DESIGN.md appendix: the events executor busy-loops, the
+  multi-threaded executor is slow) with clean shutdown on SIGINT/SIGTERM: an exception raised
+  because the shutdown began (a publish after it) is part of stopping, not a failure.
 
 It also holds what the bringup, the nodes and the recorder share about how a run ends:
 
@@ -50,7 +50,6 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
 from gra_contract.cdr import CdrError, RowCodec, parse_header, split_time
-from gra_contract.diagnostics import WALL_CLOCK_KEY
 from gra_contract.lockstep import CLOCK_MODES, StepSync
 from gra_contract.scenario import Scenario, load_scenario
 from gra_contract.timing import ComputeStats
@@ -408,7 +407,8 @@ class GraNode(Node):
             "overruns": str(self.stats.overruns), "lost_steps": str(lost),
             "repeated_steps": str(repeated), "skipped_steps": str(self.sync.skipped),
             "wall_s": f"{time.perf_counter() - self._wall_start:.3f}",
-            **self.extra_status, **self.status(), WALL_CLOCK_KEY: f"{time.time():.6f}",
+            **self.extra_status,
+            **self.status(),
         }
         status = DiagnosticStatus(
             level=level, name=f"gra/{self.role}", hardware_id="gra-sil",

@@ -30,7 +30,6 @@ import ctypes
 import ctypes.util
 import errno
 import gc
-import math
 import os
 import threading
 import time
@@ -184,86 +183,16 @@ def yield_to_graph(nice: int) -> None:
 
 def _set_group_nice(nice: int) -> None:
     # The kernel refuses a group's change within 0.1 s of the previous one (EAGAIN) unless
-    # privileged; lowering a group's nice to 0 or more needs no privilege.  Any other error:
-    # no autogroup scheduling here (or not Linux), and the process's nice is what counts.
+    # privileged; lowering a group's nice to 0 or more needs no privilege.
     for _ in range(20):
-        if _group_nice_error(nice) != errno.EAGAIN:
+        try:
+            with open("/proc/self/autogroup", "w") as fh:
+                fh.write(str(nice))
             return
-        time.sleep(0.1)
-
-
-def _group_nice_error(nice: int) -> int | None:
-    """Set this process's session group to ``nice``: ``None``, or the error number."""
-    try:
-        with open("/proc/self/autogroup", "w") as fh:
-            fh.write(str(nice))
-    except OSError as exc:
-        return exc.errno
-    return None
-
-
-def _try_group_nice(nice: int) -> bool:
-    """:func:`_group_nice_error` in one attempt: whether the level was set.  The kernel takes
-    one change per 0.1 s from the whole machine unless privileged (EAGAIN), so a caller that
-    must not wait tries again later."""
-    return _group_nice_error(nice) is None
-
-
-class YieldUntilBehind:
-    """Keep this process's session group at ``nice`` until the work it handles falls behind
-    the run, then at 0 for good; for a consumer off the run's critical path (the recorder).
-
-    At ``nice`` the nodes it serves run first and it takes the CPU they leave: a lone
-    lockstep run is faster (README, "Speed").  When the machine has no CPU to leave (two
-    graphs at once), a consumer at that weight falls further behind for as long as the run
-    lasts, until its publishers' queues are full and a publish fails (Fast DDS keeps 5,000
-    samples a writer: two 100 s runs at once failed at t = 41 s).  So :meth:`update` takes the
-    age of what the consumer handles now, and once it is above ``behind_s`` the group goes back
-    to 0, a fair share, with which it kept up in such runs.  It stays there: a machine that
-    was short of CPU once in a run is likely to be so again (yielding again whenever the
-    consumer had caught up let it fall 4-5 s behind, against 0.4 s at 0).
-
-    Only the group's level changes: raising a level back to 0 needs no privilege for a group,
-    unlike for a thread.  A process that does not lead its own session (one started from a
-    shell shares the shell's group) is left as it is, and so is one on a system without
-    autogroup scheduling.
-
-    Raises
-    ------
-    ValueError
-        If ``nice`` is outside 0-19 or ``behind_s`` is not positive.
-    """
-
-    def __init__(self, nice: int, behind_s: float = 0.25, set_nice=_try_group_nice) -> None:
-        if not 0 <= nice <= 19:
-            raise ValueError(f"nice: must be 0-19, got {nice}")
-        if not behind_s > 0.0:
-            raise ValueError(f"behind_s: must be positive, got {behind_s}")
-        self.nice, self.behind_s = nice, behind_s
-        self._set = set_nice
-        self.active = nice > 0 and os.getsid(0) == os.getpid() and set_nice(nice)
-        #: Whether the group is at ``nice`` now.
-        self.yielding = self.active
-        #: The largest age seen; the age at which the consumer fell behind (NaN: never).
-        self.worst_s = 0.0
-        self.behind_at_s = math.nan
-
-    def update(self, age_s: float) -> None:
-        """Take the age (s) of the item being handled: its sender's clock at sending against
-        this process's now (NaN: unknown, ignored)."""
-        if not self.active:
-            return
-        self.worst_s = max(self.worst_s, age_s)
-        if self.yielding and age_s > self.behind_s and self._set(0):  # EAGAIN: at the next
-            self.yielding = False
-            self.behind_at_s = age_s
-
-    def summary(self) -> str:
-        """One line for the log: whether the consumer kept up at ``nice``."""
-        if self.yielding:
-            return f"at nice {self.nice} all along, at most {self.worst_s:.2f} s behind the run"
-        return (f"at nice {self.nice} until {self.behind_at_s:.2f} s behind the run (limit "
-                f"{self.behind_s} s), then at 0; at most {self.worst_s:.2f} s behind")
+        except OSError as exc:  # no autogroup scheduling here (or not Linux): nice counts
+            if exc.errno != errno.EAGAIN:
+                return
+            time.sleep(0.1)
 
 
 def rejoin_graph_when(event, nice: int = 0) -> threading.Thread:

@@ -125,12 +125,6 @@ class RunOptions:
 #: FIFO then never lets run: a priority inversion) froze two graphs of a test run for minutes;
 #: that risk buys a deadline, not speed.
 DEFAULT_PRIORITY: dict[str, int] = {"realtime": 20, "lockstep": 0}
-#: The recorder's nice level (its session's group) when the run is at normal scheduling, while
-#: it keeps up (gra_recorder.node, gra_ros.realtime.YieldUntilBehind).  Nothing waits for it,
-#: so it should take the CPU the chain leaves rather than hold a node back.  LIP/FTC lockstep,
-#: steady state, six alternating pairs against the recorder at 0: 392-561 -> 562-694 steps/s
-#: (median 491 -> 570), faster in every pair; two runs at once, three pairs: even.
-RECORDER_NICE = 10
 
 
 def default_bag_path(scenario: Scenario, controller: str) -> Path:
@@ -379,8 +373,7 @@ def node_command(name: str, scenario_path: Path, opts: RunOptions, scenario: Sce
         "controller": {"mode": opts.controller},
         "faults": {"inject_service": opts.inject_service},
         "plant": {"wait_for_bringup": True},
-        "recorder": {"bag": str(bag), "mode": opts.controller,
-                     "nice": 0 if priority else RECORDER_NICE},
+        "recorder": {"bag": str(bag), "mode": opts.controller},
     }
     if name == CONTAINER:  # each node's own parameters, addressed to it by its node name
         params.update({f"gra_{node}:{key}": val for node in NODES
