@@ -17,7 +17,8 @@ reached and the message count):
 * a full file system: the writer keeps space in reserve, so the bag is closed with everything
   received so far (``disk-full``, exit status :data:`~gra_ros.node.EXIT_DISK_FULL`).
 
-In each case the node first drains what is queued, for at most :data:`DRAIN_MAX_S`.
+In each case the node first drains what is queued, for at most :data:`DRAIN_MAX_S`; after a
+finished run, until every step's row of every data topic is in (:func:`drain_over`).
 """
 
 from __future__ import annotations
@@ -86,8 +87,14 @@ NOTICE_WAIT_S = 0.3
 #: were acknowledged by this recorder's readers before the end notice was sent, so all that is
 #: left is the executor's queue, which one spin empties.
 FINISHED_QUIET_S = 0.02
-#: The drain never takes longer than this, even while messages keep coming.
+#: The drain never takes longer than this, even while messages keep coming ...
 DRAIN_MAX_S = 0.5
+#: ... unless the run finished and rows are still missing: then it takes what comes for up to
+#: this long, ending after :data:`LATE_QUIET_S` without a message (a recorder far behind gets
+#: the rest of its queue, and its writers' resends while they last; the bringup waits 10 s,
+#: gra_sil.supervisor.RECORDER_CLOSE_S).
+LATE_MAX_S = 8.0
+LATE_QUIET_S = 1.0
 
 
 class RecorderNode(Node):
@@ -108,6 +115,8 @@ class RecorderNode(Node):
         )
         self.count = 0
         self.rows = 0
+        #: A finished run's rows: one per step on every data topic.
+        self.expected_rows = scenario.n_steps * len(PUBLISHER)
         self.sim_ns = 0
         #: The bringup's end notice, once it came.
         self.end: dict[str, str] | None = None
@@ -279,26 +288,55 @@ def _end_record(node: RecorderNode, stop: list[int], orphan: OrphanCleanup) -> d
 
 
 def _drain(node: RecorderNode, executor: EventsExecutor, expect_notice: bool = True) -> None:
-    """Take what is still queued after the stop (the context may be shut down already).
-
-    The drain ends after :data:`DRAIN_QUIET_S` without a message (:data:`FINISHED_QUIET_S`
-    after a finished run), once the end notice is in (or :data:`NOTICE_WAIT_S` has passed
-    without one, unless none is expected: the bringup is gone), and at the latest after
-    :data:`DRAIN_MAX_S`; on a full disk there is nothing to drain to.
-    """
+    """Take what is still queued after the stop (the context may be shut down already), until
+    :func:`drain_over`; on a full disk there is nothing to drain to.  A finished run's bag that
+    still lacks rows then is said so on stderr."""
     if not node.context.ok() or node.full is not None:
         return
     start = quiet_since = time.monotonic()
-    while (now := time.monotonic()) - start < DRAIN_MAX_S:
-        noticed = node.end is not None or not expect_notice or now - start >= NOTICE_WAIT_S
-        finished = node.end is not None and node.end.get("reason") == "finished"
-        if noticed and now - quiet_since >= (FINISHED_QUIET_S if finished else DRAIN_QUIET_S):
-            return
+    while not drain_over(time.monotonic() - start, time.monotonic() - quiet_since,
+                         node.end if node.end is not None or expect_notice else {},
+                         node.expected_rows - node.rows):
         before = node.count
         executor.spin_once(timeout_sec=0.02)
         if node.count != before:
             quiet_since = time.monotonic()
+    missing = node.expected_rows - node.rows
+    if node.end is not None and node.end.get("reason") == "finished" and missing > 0:
+        print(f"recorder: warning: the run finished but {missing} of its {node.expected_rows} "
+              f"data rows never came (drained for {time.monotonic() - start:.1f} s)",
+              file=sys.stderr, flush=True)
 
+
+def drain_over(elapsed_s: float, quiet_s: float, end: Mapping[str, str] | None,
+               missing_rows: int) -> bool:
+    """Whether the drain after a stop is over.
+
+    Parameters
+    ----------
+    elapsed_s, quiet_s : float
+        Time since the drain began, and since the last message came (s).
+    end : mapping or None
+        The bringup's end notice; ``None`` while it is awaited (for :data:`NOTICE_WAIT_S`),
+        an empty mapping when none is expected (the bringup is gone).
+    missing_rows : int
+        Data rows a finished run has yet to deliver (one per step and data topic).
+
+    Returns
+    -------
+    bool
+        After a finished run with every row in: :data:`FINISHED_QUIET_S` of quiet (the final
+        reports, already acknowledged, are in the executor's queue).  With rows missing: up to
+        :data:`LATE_MAX_S`, ending after :data:`LATE_QUIET_S` of quiet.  Otherwise
+        :data:`DRAIN_QUIET_S` of quiet, and :data:`DRAIN_MAX_S` at the latest.
+    """
+    finished = bool(end) and end.get("reason") == "finished"
+    if finished and missing_rows > 0:
+        return elapsed_s >= LATE_MAX_S or quiet_s >= LATE_QUIET_S
+    if elapsed_s >= DRAIN_MAX_S:
+        return True
+    noticed = end is not None or elapsed_s >= NOTICE_WAIT_S
+    return noticed and quiet_s >= (FINISHED_QUIET_S if finished else DRAIN_QUIET_S)
 
 if __name__ == "__main__":
     exit_now(main())
