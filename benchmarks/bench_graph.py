@@ -44,6 +44,8 @@ HERE = Path(__file__).resolve().parent
 
 #: The lockstep chain, in the order a step passes through it.
 CHAIN: tuple[str, ...] = ("plant", "observer", "controller", "faults")
+#: A ring that has not gone round ``--cycles`` times by then is stuck (s).
+RING_TIMEOUT_S = 600.0
 
 
 def graph_pattern() -> list[int]:
@@ -73,16 +75,24 @@ def ring(cycles: int, priority: int, extras: list[int] | None = None) -> tuple[f
                                           env=env, stdout=subprocess.DEVNULL))
         procs += [
             subprocess.Popen([*node, str(i), str(count), str(cycles), "120", str(priority),
-                              str(extras[i] if extras else 0)],
+                              str(extras[i] if extras else 0), str(int(bool(extras)))],
                              env=env, stdout=subprocess.PIPE, text=True)
             for i in reversed(range(count))
         ]
         head = procs[-1]
-        out, _ = head.communicate(timeout=600)
+        try:
+            out, _ = head.communicate(timeout=RING_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            out = None
         wall = time.perf_counter() - start
-        for p in procs[:-1]:
+        for p in procs:
             p.terminate()
             p.wait(timeout=10)
+    if not out or head.returncode != 0:
+        what = "with the graph's messages " if extras else ""
+        raise SystemExit(f"bench_graph: the ring {what}did not complete {cycles} cycles "
+                         + (f"within {RING_TIMEOUT_S:g} s" if out is None
+                            else f"(exit status {head.returncode})"))
     return float(out.strip().splitlines()[-1]), wall
 
 

@@ -1,10 +1,13 @@
 """One process of the bare rclpy ring used as the graph benchmark's baseline.
 
-``python ring_node.py INDEX COUNT CYCLES [WIDTH [PRIORITY [EXTRA]]]``: node INDEX subscribes to
-``/ring/i`` and publishes ``/ring/(i+1) mod COUNT``; node 0 injects the first message, counts
-CYCLES round trips and prints the rate. With EXTRA > 0 the node also publishes EXTRA more
-messages on topics of its own after forwarding (as a gra-sil node publishes its recorded-only
-topics after the one the next node waits for). ``python ring_node.py tap COUNT EXTRAS [WIDTH
+``python ring_node.py INDEX COUNT CYCLES [WIDTH [PRIORITY [EXTRA [TAPPED]]]]``: node INDEX
+subscribes to ``/ring/i`` and publishes ``/ring/(i+1) mod COUNT``; node 0 injects the first
+message, counts CYCLES round trips and prints the rate. With EXTRA > 0 the node also publishes
+EXTRA more messages on topics of its own after forwarding (as a gra-sil node publishes its
+recorded-only topics after the one the next node waits for). TAPPED = 1: a tap subscribes to
+the ring too, and a node is ready only once both the next node and the tap have matched (the
+tap alone let node 0 inject the first message before the next node listened: a ring that
+never went round). ``python ring_node.py tap COUNT EXTRAS [WIDTH
 [PRIORITY]]`` (EXTRAS: one count per ring node, comma separated) subscribes to every topic of
 such a ring, as the recorder does, until it is stopped. Same executor (events executor,
 spin_once loop), QoS (reliable keep-all), message type (Float64MultiArray of WIDTH doubles,
@@ -64,6 +67,7 @@ def main() -> int:
     width = int(sys.argv[4]) if len(sys.argv) > 4 else 120
     priority = int(sys.argv[5]) if len(sys.argv) > 5 else 0
     extra = int(sys.argv[6]) if len(sys.argv) > 6 else 0
+    readers = 1 + (int(sys.argv[7]) if len(sys.argv) > 7 else 0)
     rclpy.init()
     node = Node(f"ring_{index}", start_parameter_services=False, enable_rosout=False)
     pub = node.create_publisher(Float64MultiArray, f"/ring/hop_{(index + 1) % count}", DATA_QOS)
@@ -95,7 +99,7 @@ def main() -> int:
     while rclpy.ok():
         executor.spin_once(timeout_sec=0.01)
         # Repeated until started, as the gra-sil nodes do (see gra_ros.node).
-        if not started and pub.get_subscription_count() >= 1 and (
+        if not started and pub.get_subscription_count() >= readers and (
             time.monotonic() - announced > 0.25
         ):
             ready.publish(String(data=str(index)))
