@@ -39,12 +39,12 @@ def test_a_finished_run_missing_rows_waits_past_the_usual_limits_while_rows_come
     assert LATE_MAX_S + 1.0 < RECORDER_CLOSE_S
 
 
-@pytest.mark.parametrize("end", [FAILED, {}])
-def test_any_other_end_keeps_the_short_drain(end):
-    # {}: the bringup is gone, no notice is expected
-    assert not drain_over(0.05, DRAIN_QUIET_S / 2, end, 77)
-    assert drain_over(0.2, DRAIN_QUIET_S, end, 77)
-    assert drain_over(DRAIN_MAX_S, 0.0, end, 77)
+@pytest.mark.parametrize(("end", "expect_notice"), [(FAILED, True), (None, False)])
+def test_any_other_end_keeps_the_short_drain(end, expect_notice):
+    # (None, False): the bringup is gone, no notice is expected
+    assert not drain_over(0.05, DRAIN_QUIET_S / 2, end, 77, expect_notice)
+    assert drain_over(0.2, DRAIN_QUIET_S, end, 77, expect_notice)
+    assert drain_over(DRAIN_MAX_S, 0.0, end, 77, expect_notice)
 
 
 def test_without_the_notice_it_is_awaited_first():

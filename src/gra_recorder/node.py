@@ -294,22 +294,25 @@ def _drain(node: RecorderNode, executor: EventsExecutor, expect_notice: bool = T
     if not node.context.ok() or node.full is not None:
         return
     start = quiet_since = time.monotonic()
-    while not drain_over(time.monotonic() - start, time.monotonic() - quiet_since,
-                         node.end if node.end is not None or expect_notice else {},
-                         node.expected_rows - node.rows):
+    while not drain_over((now := time.monotonic()) - start, now - quiet_since, node.end,
+                         node.expected_rows - node.rows, expect_notice):
         before = node.count
         executor.spin_once(timeout_sec=0.02)
         if node.count != before:
             quiet_since = time.monotonic()
     missing = node.expected_rows - node.rows
-    if node.end is not None and node.end.get("reason") == "finished" and missing > 0:
+    if _finished(node.end) and missing > 0:
         print(f"recorder: warning: the run finished but {missing} of its {node.expected_rows} "
               f"data rows never came (drained for {time.monotonic() - start:.1f} s)",
               file=sys.stderr, flush=True)
 
 
+def _finished(end: Mapping[str, str] | None) -> bool:
+    return end is not None and end.get("reason") == "finished"
+
+
 def drain_over(elapsed_s: float, quiet_s: float, end: Mapping[str, str] | None,
-               missing_rows: int) -> bool:
+               missing_rows: int, expect_notice: bool = True) -> bool:
     """Whether the drain after a stop is over.
 
     Parameters
@@ -317,10 +320,12 @@ def drain_over(elapsed_s: float, quiet_s: float, end: Mapping[str, str] | None,
     elapsed_s, quiet_s : float
         Time since the drain began, and since the last message came (s).
     end : mapping or None
-        The bringup's end notice; ``None`` while it is awaited (for :data:`NOTICE_WAIT_S`),
-        an empty mapping when none is expected (the bringup is gone).
+        The bringup's end notice, ``None`` until it came.
     missing_rows : int
         Data rows a finished run has yet to deliver (one per step and data topic).
+    expect_notice : bool
+        Whether a notice may still come (else the bringup is gone); it is awaited for
+        :data:`NOTICE_WAIT_S`.
 
     Returns
     -------
@@ -330,13 +335,14 @@ def drain_over(elapsed_s: float, quiet_s: float, end: Mapping[str, str] | None,
         :data:`LATE_MAX_S`, ending after :data:`LATE_QUIET_S` of quiet.  Otherwise
         :data:`DRAIN_QUIET_S` of quiet, and :data:`DRAIN_MAX_S` at the latest.
     """
-    finished = bool(end) and end.get("reason") == "finished"
+    finished = _finished(end)
     if finished and missing_rows > 0:
         return elapsed_s >= LATE_MAX_S or quiet_s >= LATE_QUIET_S
     if elapsed_s >= DRAIN_MAX_S:
         return True
-    noticed = end is not None or elapsed_s >= NOTICE_WAIT_S
+    noticed = end is not None or not expect_notice or elapsed_s >= NOTICE_WAIT_S
     return noticed and quiet_s >= (FINISHED_QUIET_S if finished else DRAIN_QUIET_S)
+
 
 if __name__ == "__main__":
     exit_now(main())
