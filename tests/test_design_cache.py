@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -90,6 +93,35 @@ def test_the_key_follows_the_blas_threads(monkeypatch):
     cache.code_fingerprint.cache_clear()
     assert len(set(keys.values())) == 3, keys
     assert "cpus=" in cache.blas_setting()
+
+
+def _child(code: str) -> str:
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, timeout=120, check=True)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def test_the_key_says_the_threads_the_blas_really_runs():
+    # the variable set after numpy is loaded leaves numpy's OpenBLAS at one thread per CPU:
+    # the same variables, other numbers, so another key
+    late = _child("import os, numpy\nos.environ['OPENBLAS_NUM_THREADS'] = '1'\n"
+                  "from gra_design.cache import blas_setting\nprint(blas_setting())")
+    early = _child("import os\nos.environ['OPENBLAS_NUM_THREADS'] = '1'\n"
+                   "from gra_design.cache import blas_setting\nprint(blas_setting())")
+    assert "OPENBLAS_NUM_THREADS=1|" in late and "OPENBLAS_NUM_THREADS=1|" in early
+    counts = early.split("|")[1]
+    assert counts and all(c.endswith("=1") for c in counts.split(","))  # numpy's and scipy's
+    # on one CPU an unset variable means one thread too, and one key is then right
+    assert (late != early) == ((os.cpu_count() or 1) > 1)
+
+
+def test_the_command_sets_one_blas_thread_before_numpy_loads_it():
+    counts = _child("import sys\nsys.argv = ['gra-sil', '--help']\n"
+                    "from gra_sil import console\ntry:\n    console.main()\n"
+                    "except SystemExit:\n    pass\n"
+                    "from gra_design.cache import openblas_threads\nprint(openblas_threads())")
+    assert counts and all(c.endswith("=1") for c in counts.split(",")), counts
 
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "foreign", "empty"])

@@ -123,13 +123,49 @@ def code_fingerprint(modules: tuple[str, ...]) -> str:
 def blas_setting() -> str:
     """What the BLAS's rounding depends on besides the code: its thread counts (every
     ``*_NUM_THREADS`` variable the environment sets: OpenBLAS, OpenMP, MKL; OpenBLAS takes
-    one per CPU when unset) and the CPU model (its kernels).  A design computed with two BLAS
-    threads differs from the one-thread design in the last bits, and the adaptive law carries
-    that into the loads: the LIP case's FTC peak RBM came out 583.35 kN*m against 583.29
-    (measured), so the cache must not serve one as the other."""
+    one per CPU when unset), the counts the loaded OpenBLAS libraries really run with
+    (:func:`openblas_threads`), and the CPU model (its kernels).  A design computed with two
+    BLAS threads differs from the one-thread design in the last bits, and the adaptive law
+    carries that into the loads: the LIP case's FTC peak RBM came out 583.35 kN*m against
+    583.29 (measured), so the cache must not serve one as the other."""
     threads = "|".join(f"{name}={value}" for name, value in sorted(os.environ.items())
                        if name.endswith("_NUM_THREADS"))
-    return f"{threads}|cpus={os.cpu_count()}|{_cpu_model()}"
+    return f"{threads}|{openblas_threads()}|cpus={os.cpu_count()}|{_cpu_model()}"
+
+
+#: Thread-count getters of the OpenBLAS builds in numpy's and scipy's wheels, and of a plain one.
+_GET_THREADS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+                "openblas_get_num_threads64_", "openblas_get_num_threads")
+
+
+def openblas_threads() -> str:
+    """The thread count of each OpenBLAS library that numpy's and scipy's wheels bundle, as
+    this process runs it: ``name=count``, comma-separated (empty with another BLAS).
+
+    An OpenBLAS reads ``OPENBLAS_NUM_THREADS`` once, when it is loaded: a process that sets
+    the variable after importing numpy still runs numpy's with one thread per CPU, and its
+    designs differ from a one-thread process's although the variables say the same (the
+    ``gra-sil`` command did so until its entry point set them first, and filled the cache
+    with such designs under the one-thread key).  scipy's library is loaded here if scipy
+    has not loaded it yet (about 3 ms; scipy then uses the same one), so that the key does
+    not depend on whether scipy was imported before the lookup.
+    """
+    import ctypes
+
+    site = Path(np.__file__).resolve().parent.parent
+    found = []
+    for lib in sorted([*site.glob("numpy.libs/*openblas*.so*"),
+                       *site.glob("scipy.libs/*openblas*.so*")]):
+        try:
+            handle = ctypes.CDLL(str(lib))
+        except OSError:
+            continue
+        for name in _GET_THREADS:
+            getter = getattr(handle, name, None)
+            if getter is not None:
+                found.append(f"{lib.name}={int(getter())}")
+                break
+    return ",".join(found)
 
 
 @functools.lru_cache(maxsize=1)

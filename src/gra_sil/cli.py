@@ -365,7 +365,7 @@ def _add_fault_parser(sub: Any) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    default_blas_threads(os.environ)  # gra_ros.env.BLAS_THREADS says why
+    default_blas_threads(os.environ)  # for callers of main(); the console script sets them earlier
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func

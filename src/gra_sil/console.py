@@ -39,6 +39,12 @@ def main() -> int:
 
     signal.signal(signal.SIGINT, interrupt)  # until the command installs its own
     try:
+        import os
+
+        from gra_ros.env import default_blas_threads
+
+        # before gra_sil.cli imports numpy: an OpenBLAS reads its thread count when loaded
+        default_blas_threads(os.environ)
         from gra_sil.early import prestart
 
         prestart(sys.argv[1:])
