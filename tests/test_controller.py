@@ -399,7 +399,8 @@ def test_ofc_counter_holds_through_a_confidence_dip_and_lets_go_with_the_kind(dm
 
     def row(conf, kind="ofc_solid"):
         d = np.zeros(n * nu)
-        d[0:n] = [FAULT_KINDS[kind], conf, 0.0, 0.0, math.radians(1.0), 7.0, 0.3, 1.0]
+        d[0:n] = [FAULT_KINDS[kind], conf, 0.0, 0.0, math.radians(1.0), 7.0, 0.3, 1.0,
+                  math.radians(1.0)]
         return d
 
     def respond(d):

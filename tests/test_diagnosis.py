@@ -11,7 +11,14 @@ import numpy as np
 import pytest
 
 from gra_contract.scenario import FaultEvent, load_scenario
-from gra_contract.topics import DIAGNOSIS_FIELDS, OBSERVER_DIAGNOSIS, PUBLISHER, SURFACES, TOPICS
+from gra_contract.topics import (
+    DIAGNOSIS_FIELDS,
+    DIAGNOSIS_PER_SURFACE,
+    OBSERVER_DIAGNOSIS,
+    PUBLISHER,
+    SURFACES,
+    TOPICS,
+)
 from gra_observer import fault_response
 from gra_observer.diagnosis import Diagnoser, DiagnosisError, DiagnosisParams
 from gra_observer.fault_response import GRID_STEP_HZ, FaultResponse
@@ -43,15 +50,18 @@ def _diag_at(result, t_query, surface):
     q = int(np.searchsorted(d[:, 1], t_query - 1e-9))
     q = min(q, d.shape[0] - 1)
     i = SURFACES.index(surface)
-    return dict(zip(("kind", "confidence", "l", "lock", "amplitude", "frequency", "phase",
-                     "t_detect"), d[q, 2 + 8 * i : 2 + 8 * (i + 1)], strict=True)), d[q]
+    n = len(DIAGNOSIS_PER_SURFACE)
+    return dict(zip(DIAGNOSIS_PER_SURFACE, d[q, 2 + n * i : 2 + n * (i + 1)], strict=True)), d[q]
 
 
 def test_topic_in_the_contract_with_self_describing_labels():
     assert OBSERVER_DIAGNOSIS in TOPICS and PUBLISHER[OBSERVER_DIAGNOSIS] == "observer"
     assert OBSERVER_DIAGNOSIS.name == "/gra/observer/diagnosis"
     assert "roa_kind" in DIAGNOSIS_FIELDS and "re_t_detect" in DIAGNOSIS_FIELDS
-    assert len(DIAGNOSIS_FIELDS) == 8 * len(SURFACES)
+    assert len(DIAGNOSIS_FIELDS) == len(DIAGNOSIS_PER_SURFACE) * len(SURFACES)
+    assert DIAGNOSIS_PER_SURFACE[:8] == ("kind", "confidence", "l", "lock", "amplitude",
+                                         "frequency", "phase", "t_detect")
+    assert "re_amplitude_fault" in DIAGNOSIS_FIELDS
 
 
 def test_bad_parameter_is_refused_by_name():
@@ -78,10 +88,14 @@ def test_solid_ofc_identified_kind_surface_amplitude_frequency(base):
     d, row = _diag_at(r, 4.0, "roa")
     assert d["kind"] == 4
     assert abs(d["amplitude"] - 2 * DEG) <= 0.10 * 2 * DEG
+    # 2 deg at 7 Hz asks 88 deg/s of an 80 deg/s surface: the fault's own amplitude, recovered
+    # through the rate limit, is closer to the truth than the motion's fundamental
+    assert abs(d["amplitude_fault"] - 2 * DEG) <= 0.02 * 2 * DEG
+    assert d["amplitude_fault"] > d["amplitude"]
     assert abs(d["frequency"] - 7.0) <= 0.05 * 7.0
     assert 2.0 < d["t_detect"] <= 4.0
     assert d["l"] <= 0.05
-    others = row[2:].reshape(3, 8)[1:]
+    others = row[2:].reshape(3, len(DIAGNOSIS_PER_SURFACE))[1:]
     assert np.all(others[:, 0] == 0) and np.all(others[:, 7] == -1)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gra_contract.scenario import load_scenario
-from gra_contract.topics import SURFACES
+from gra_contract.topics import DIAGNOSIS_PER_SURFACE, SURFACES
 from gra_observer import diagnosis as dg
 from gra_observer.diagnosis import LIP, LOE, OFC_LIQUID, OFC_SOLID, DiagnosisParams, _Fit
 from gra_observer.runtime import ObserverRuntime
@@ -21,7 +21,7 @@ from gra_sil.identify import case_scenario, draw_cases
 from gra_sil.loop import run
 
 DEG = math.pi / 180.0
-_PER = 8
+_PER = len(DIAGNOSIS_PER_SURFACE)
 
 
 @pytest.fixture(scope="module")

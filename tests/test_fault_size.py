@@ -31,13 +31,14 @@ class _Fit:
     a: float = 0.0
     alpha: complex = 0j
     f: float = 0.0
+    demand: float = -1.0
 
 
 def _record(d: np.ndarray, ps: np.ndarray, rows: int = 800,
             noise: np.ndarray = SIGMA) -> FaultRecord:
     rec = FaultRecord(_Identity(), noise, rows, settle=30)
     for k in range(d.shape[0]):
-        rec.push(np.concatenate([[k * DT], d[k], ps[k].ravel()]))
+        rec.push(np.concatenate([[k * DT], d[k], ps[k].ravel()]), np.zeros(NU))
     return rec
 
 
@@ -85,7 +86,8 @@ def test_oscillation_refines_frequency_and_amplitude_from_the_window_guess():
     alpha0 = amp * 0.8 * np.exp(1j * (phase - 0.5 * math.pi))
     out = rec.oscillation(2, False, alpha0, f * 1.01, 0.2, (0.9, 11.5), min_rows=100)
     assert out is not None
-    alpha, f_hat = out
+    alpha, f_hat, onset = out
+    assert abs(onset - ONSET) <= 10  # the record's own onset, where rate_limit starts
     assert f_hat == pytest.approx(f, rel=0.003)
     assert abs(alpha) == pytest.approx(amp, rel=0.03)
 
@@ -158,7 +160,7 @@ def test_sizer_refines_a_close_window_guess_and_keeps_a_far_one():
     params = SimpleNamespace(record=n * DT, f_min=0.9, f_max=11.5)
     sizer = FaultSizer(_Identity(), SIGMA, DT, params, 0.2)
     for k in range(n):
-        sizer.push(np.concatenate([[t[k]], d[k], np.zeros(NU * NU)]))
+        sizer.push(np.concatenate([[t[k]], d[k], np.zeros(NU * NU)]), np.zeros(NU))
     alpha = amp * np.exp(1j * (phase - 0.5 * math.pi))
     far = _Fit(FAULT_KINDS["ofc_liquid"], 0, alpha=alpha, f=f * 1.03)
     assert sizer.size(far, 1.0) == far
@@ -167,3 +169,4 @@ def test_sizer_refines_a_close_window_guess_and_keeps_a_far_one():
         sized = sizer.size(close, 1.0)
         assert sized.f == pytest.approx(f, rel=0.003)
         assert abs(sized.alpha) == pytest.approx(amp, rel=0.03)
+        assert sized.demand == abs(sized.alpha)  # no actuator limits given: the motion's

@@ -22,3 +22,16 @@ def test_rate_limited_ofc_counted_and_judged_against_the_realised_amplitude():
     assert row["rate_limited"] == 2
     assert row["rate_limited_met_realised"] == 1  # 1.62 of 1.6 deg; 1.2 is 25 % off
     assert "| 2 (1) |" in markdown(summarise(rows), 1.0)
+
+
+def test_the_fault_amplitude_is_judged_and_a_hidden_one_is_counted():
+    # the surface made 1.6 deg of the 2 deg asked: judged on the amplitude recovered through
+    # the rate limit when there is one; -1 (not identifiable from the motion) never meets
+    recovered, hidden, motion_only = _ofc(0, 1.62, True), _ofc(1, 1.62, True), _ofc(2, 1.62, True)
+    recovered["amplitude_fault_hat"] = math.radians(2.05)
+    hidden["amplitude_fault_hat"] = -1.0
+    (row,) = summarise([recovered, hidden, motion_only])["table"]
+    assert row["met"] == 1 and row["amplitude_hidden"] == 1
+    assert row["amp_err_rel"]["worst"] > 0.18  # the study without the field: the motion's
+    assert row["rate_limited_met_realised"] == 3
+    assert "| 3 (3) | 1 |" in markdown(summarise([recovered, hidden, motion_only]), 1.0)

@@ -35,10 +35,14 @@ FAULT_ESTIMATE_FIELDS: tuple[str, ...] = tuple(f"l_hat_{s}" for s in SURFACES) +
 )
 #: Per surface: the identified kind (a ``FAULT_KINDS`` code, or -1 for a fault detected whose
 #: kind is not yet identified), its confidence (0-1), the effectiveness l, the lock position
-#: (rad), the OFC amplitude (rad), frequency (Hz) and phase (rad, of ``A sin(2 pi f t + phase)``)
-#: and the time the fault was detected (s, -1 before); ``gra_observer.diagnosis``.
+#: (rad), the OFC's amplitude (rad), frequency (Hz) and phase (rad, of ``A sin(2 pi f t +
+#: phase)``) as the surface moves (the fundamental of its motion), the time the fault was
+#: detected (s, -1 before), and the OFC's own amplitude (rad, the ``A`` of Table 1: above
+#: ``amplitude`` when the rate limit clips the motion; -1 while it is not known, or when the
+#: clipped motion cannot tell it); ``gra_observer.diagnosis``.
 DIAGNOSIS_PER_SURFACE: tuple[str, ...] = (
     "kind", "confidence", "l", "lock", "amplitude", "frequency", "phase", "t_detect",
+    "amplitude_fault",
 )
 DIAGNOSIS_FIELDS: tuple[str, ...] = tuple(
     f"{s}_{q}" for s in SURFACES for q in DIAGNOSIS_PER_SURFACE

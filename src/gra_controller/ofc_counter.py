@@ -119,7 +119,8 @@ class OscillationCounter:
             self.engaged = None
             return None
         for s in range(len(l_list)):
-            kind, conf, _, _, amp, freq, phase, _ = diagnosis[n * s : n * (s + 1)].tolist()
+            # the surface's motion (amplitude, not amplitude_fault) is what loads the wing
+            kind, conf, _, _, amp, freq, phase = diagnosis[n * s : n * s + 7].tolist()
             named = (s, int(kind))
             if int(kind) in (liquid, solid_code) and (conf >= confidence
                                                       or named == self.engaged):

@@ -208,6 +208,7 @@ class _Fit:
     misfit: float = 0.0  # LOE, LIP: residual variance per sample, noise units
     rival: float = math.inf  # LOE: the score of the lock on its surface
     late: bool = False  # fitted from a change time after the window's start
+    demand: float = -1.0  # OFC: the fault's own amplitude behind alpha, -1 if not known
 
 
 class Diagnoser:
@@ -252,8 +253,10 @@ class Diagnoser:
         # ring buffer rows: [t of d, d_hat (nu), filtered u_h responses (nu x nu, [j, i])]
         self._buf = np.zeros((self.W, 1 + nu + nu * nu))
         self._buf_ps = self._buf[:, 1 + nu :].reshape(self.W, nu, nu)  # a view
+        servo = designed.dm.servo
         self._sizer = FaultSizer(self.response, designed.d_cov, dt, p,
-                                 self._candidates.resolution)
+                                 self._candidates.resolution, None if servo is None else
+                                 (servo.max_rate * dt, servo.max_deflection))
         self.reset()
 
     def reset(self) -> None:
@@ -297,7 +300,7 @@ class Diagnoser:
         row[0] = t_prev
         np.add(d_hat, self._out_known, out=row[1 : 1 + self.nu])  # views: no reshape a step
         self._buf_ps[slot] = self._out_u
-        self._sizer.push(row)
+        self._sizer.push(row, self._diag)
         self._count += 1
         if self._count >= self.W and self._count % self.every == 0:
             self._evaluate(t_prev)
@@ -570,7 +573,7 @@ class Diagnoser:
         return float(min(max(1.0 + coef[0], 0.0), 1.0))
 
     def _healthy_row(self) -> list[float]:
-        return [float(HEALTHY), 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0] * self.nu
+        return [float(HEALTHY), 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0] * self.nu
 
     def _make_row(self) -> list[float]:
         row = self._healthy_row()
@@ -578,7 +581,7 @@ class Diagnoser:
             return row
         fit = self.identified
         kind = UNDETERMINED if fit is None or fit.surface != self.surface else fit.kind
-        vals = [float(kind), self.confidence, 1.0, 0.0, 0.0, 0.0, 0.0, self.t_detect]
+        vals = [float(kind), self.confidence, 1.0, 0.0, 0.0, 0.0, 0.0, self.t_detect, 0.0]
         if kind != UNDETERMINED:
             self.sized = fit = self._sizer.size(fit, self.l_general)  # LOE: l = 1 + a
             vals[2] = float(min(max(1.0 + fit.a if kind == LOE else self.l_general, 0.0), 1.))
@@ -589,6 +592,7 @@ class Diagnoser:
                 vals[4], vals[5] = abs(fit.alpha), fit.f
                 vals[6] = math.remainder(math.atan2(fit.alpha.imag, fit.alpha.real)
                                          + 0.5 * math.pi, 2.0 * math.pi)
+                vals[8] = fit.demand
         self.kind = kind
         n = len(PER_SURFACE)
         row[n * self.surface : n * (self.surface + 1)] = vals

@@ -32,8 +32,12 @@ combination of the two is far less noisy than either.  On noise-only ``d_hat`` o
 runs (1.85 s records, 1-10 Hz) the error of a fitted ria amplitude fell from 0.040-0.044 deg
 (median over 76 records) to 0.018-0.020 deg.
 
+An oscillation's fitted ``alpha`` is the fundamental of the surface's motion; when the rate
+limit clips that motion, the fault's own amplitude is recovered from it through the record's
+healthy deflections (:mod:`gra_observer.rate_limit`).
+
 A lock's position is the window's (a mean; its error is far within the target).  Plain
-numpy; the record is a ring buffer of the diagnosis's own rows.
+numpy; the record is a ring buffer of the diagnosis's own rows and of ``u_h``.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from gra_contract.topics import FAULT_KINDS
+from gra_observer.rate_limit import fault_amplitude
 from gra_observer.tone_search import _golden
 
 __all__ = ["FaultRecord", "FaultSizer", "change_index", "whitening"]
@@ -121,23 +126,32 @@ class FaultRecord:
         self.rows = rows
         self.settle = settle
         self._buf = np.zeros((rows, 1 + nu + nu * nu))
+        self._u_h = np.zeros((rows, nu))
         self._count = 0
 
     def reset(self) -> None:
         """Empty the record."""
         self._buf[:] = 0.0
+        self._u_h[:] = 0.0
         self._count = 0
 
-    def push(self, row: np.ndarray) -> None:
-        """Append one diagnosis row (``t``, ``d_hat`` (nu), filtered ``u_h`` (nu x nu))."""
-        self._buf[self._count % self.rows] = row
+    def push(self, row: np.ndarray, u_h: Any) -> None:
+        """Append one diagnosis row (``t``, ``d_hat`` (nu), filtered ``u_h`` (nu x nu)) and the
+        healthy deflections ``u_h`` (nu) of the same step."""
+        slot = self._count % self.rows
+        self._buf[slot] = row
+        self._u_h[slot] = u_h
         self._count += 1
+
+    def _ordered(self, buf: np.ndarray) -> np.ndarray:
+        n = min(self._count, self.rows)
+        return np.roll(buf, -(self._count % self.rows), axis=0)[self.rows - n :]
 
     def _data(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t``, the whitened ``d_hat`` and filtered ``u_h`` of the record, oldest first (as
         ``Diagnoser._window``, whose whitening is by each channel's deviation)."""
-        nu, n = self.nu, min(self._count, self.rows)
-        buf = np.roll(self._buf, -(self._count % self.rows), axis=0)[self.rows - n :]
+        nu = self.nu
+        buf = self._ordered(self._buf)
         ys = buf[:, 1 : 1 + nu] @ self.whiten.T
         ps = np.matmul(self.whiten, buf[:, 1 + nu :].reshape(-1, nu, nu))
         return buf[:, 0], ys, ps
@@ -187,10 +201,11 @@ class FaultRecord:
 
     def oscillation(self, surface: int, solid: bool, alpha: complex, f: float,
                     half_width: float, f_band: tuple[float, float], min_rows: int,
-                    f_centre: float | None = None) -> tuple[complex, float] | None:
-        """``(alpha, f)`` of an oscillation on ``surface`` (``d = Re(alpha exp(j 2 pi f
-        t))``, minus ``u_h`` if ``solid``) over the record since its onset, or ``None`` when
-        fewer than ``min_rows`` samples follow the onset's transient.
+                    f_centre: float | None = None) -> tuple[complex, float, int] | None:
+        """``(alpha, f, onset)`` of an oscillation on ``surface`` (``d = Re(alpha exp(j 2 pi f
+        t))``, minus ``u_h`` if ``solid``) over the record since its onset (``onset``: its
+        index in the record, oldest first), or ``None`` when fewer than ``min_rows`` samples
+        follow the onset's transient.
 
         Parameters
         ----------
@@ -232,7 +247,31 @@ class FaultRecord:
         f_hat = _golden(lambda fs: [-self._tone(t, target, i, fk)[1] for fk in fs],
                         np.array([lo]), np.array([hi]))[0]
         alpha_hat, _ = self._tone(t, target, i, f_hat)
-        return alpha_hat, f_hat
+        return alpha_hat, f_hat, start - self.settle
+
+    def fault_amplitude(self, surface: int, solid: bool, alpha: complex, f: float,
+                        onset: int, limits: tuple[float, float],
+                        guess: complex | None = None) -> tuple[float, complex] | None:
+        """The fault's own amplitude behind the realised oscillation ``alpha`` at ``f`` on
+        ``surface`` from the record's ``onset`` on (:func:`gra_observer.rate_limit.
+        fault_amplitude`, started one sample before the onset, where the surface is at its
+        healthy deflection), and the complex amplitude found; ``None`` when not identifiable.
+
+        Parameters
+        ----------
+        limits : (float, float)
+            The rate limit times the step, and the stops (rad).
+        guess : complex, optional
+            The previous estimate, where the search starts.
+        """
+        t = self._ordered(self._buf)[:, 0]
+        u_h = self._ordered(self._u_h)[:, surface]
+        first = max(onset - 1, 0)
+        fit_from = onset - first + self.settle
+        if t.size - first < 3 or fit_from >= t.size - first - 1:
+            return None
+        return fault_amplitude(t[first:], u_h[first:], fit_from, solid, alpha, f, *limits,
+                               guess=guess)
 
 
 class FaultSizer:
@@ -251,11 +290,17 @@ class FaultSizer:
     f_bin : float
         The window periodogram's bin (Hz): the half-width of the frequency search around
         the window's estimate.
+    limits : (float, float), optional
+        The actuator's rate limit times ``dt`` and its stops (rad), through which an
+        oscillation's own amplitude is recovered; ``None`` (no servo model: the command is
+        the deflection) takes the realised amplitude for it.
     """
 
     def __init__(self, response, noise: np.ndarray, dt: float, params: Any,
-                 f_bin: float) -> None:
+                 f_bin: float, limits: tuple[float, float] | None = None) -> None:
         self._last: Any = None  # the previous sized fit: the onset's hypothesis
+        self._beta: complex | None = None  # its fault's own complex amplitude
+        self.limits = limits
         rows = int(round(params.record / dt))
         self.record = (FaultRecord(response, noise, rows, int(round(SETTLE / dt)))
                        if rows >= 2 else None)
@@ -265,12 +310,13 @@ class FaultSizer:
 
     def reset(self) -> None:
         self._last = None
+        self._beta = None
         if self.record is not None:
             self.record.reset()
 
-    def push(self, row: np.ndarray) -> None:
+    def push(self, row: np.ndarray, u_h: Any) -> None:
         if self.record is not None:
-            self.record.push(row)
+            self.record.push(row, u_h)
 
     def size(self, fit: Any, l_window: float) -> Any:
         """``fit`` (a ``Diagnoser`` fit) with its size re-estimated over the record: an
@@ -278,7 +324,10 @@ class FaultSizer:
         short a one after the onset, the window's: ``f`` unchanged, an LOE's ``a =
         l_window - 1`` (the diagnosis's weighted mean of its windows).  An oscillation's
         onset is sought with the previous estimate over the record when there is one of
-        the same kind and surface (:meth:`FaultRecord.oscillation`)."""
+        the same kind and surface (:meth:`FaultRecord.oscillation`).  An oscillation sized
+        over the record also gets its own amplitude, ``demand`` (:meth:`FaultRecord.
+        fault_amplitude`; -1 when the clipped motion cannot tell it); the window's keeps
+        ``demand`` -1."""
         rec = self.record
         if fit.kind == _LOE:
             a = None if rec is None else rec.loe(fit.surface, fit.a, self.min_rows)
@@ -288,7 +337,20 @@ class FaultSizer:
         last = self._last
         hyp = last if last is not None and (last.kind, last.surface) == (
             fit.kind, fit.surface) else fit
-        out = rec.oscillation(fit.surface, fit.kind == _OFC_SOLID, hyp.alpha, hyp.f,
-                              self.f_bin, self.band, self.min_rows, f_centre=fit.f)
-        self._last = None if out is None else replace(fit, alpha=out[0], f=out[1])
-        return fit if out is None else self._last
+        solid = fit.kind == _OFC_SOLID
+        out = rec.oscillation(fit.surface, solid, hyp.alpha, hyp.f, self.f_bin, self.band,
+                              self.min_rows, f_centre=fit.f)
+        if out is None:
+            self._last = self._beta = None
+            return fit
+        alpha, f, onset = out
+        if self.limits is None:
+            demand = abs(alpha)
+        else:
+            guess = self._beta if hyp is last else None
+            found = rec.fault_amplitude(fit.surface, solid, alpha, f, onset, self.limits,
+                                        guess=guess)
+            self._beta = None if found is None else found[1]
+            demand = -1.0 if found is None else found[0]
+        self._last = replace(fit, alpha=alpha, f=f, demand=demand)
+        return self._last

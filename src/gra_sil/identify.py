@@ -129,7 +129,8 @@ def evaluate_case(case: Case, result: Any, horizon: float = HORIZON,
         r = rows[i]
         out.update(declared_surface=SURFACES[i], declared_kind=KIND_CODES[int(r[0])],
                    confidence=float(r[1]), l_hat=float(r[2]), lock_hat=float(r[3]),
-                   amplitude_hat=float(r[4]), frequency_hat=float(r[5]), t_detect=float(r[7]))
+                   amplitude_hat=float(r[4]), frequency_hat=float(r[5]), t_detect=float(r[7]),
+                   amplitude_fault_hat=float(r[8]))
     kinds_after = set()
     if case.kind != "none":
         j = SURFACES.index(case.surface)

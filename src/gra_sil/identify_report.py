@@ -31,8 +31,12 @@ def _errors(r: dict[str, Any]) -> dict[str, float]:
     if r["kind"] == "lip":
         return {"lock_err_deg": math.degrees(abs(r["lock_hat"] - r["value"])),
                 "l_hat": r["l_hat"]}
-    e = {"amp_err_rel": abs(r["amplitude_hat"] - r["amplitude"]) / r["amplitude"],
-         "freq_err_rel": abs(r["frequency_hat"] - r["frequency"]) / r["frequency"]}
+    e = {"freq_err_rel": abs(r["frequency_hat"] - r["frequency"]) / r["frequency"]}
+    # the fault's own amplitude (-1: the rate limit hides it); studies from before it was
+    # reported have the surface's only
+    own = r.get("amplitude_fault_hat", r["amplitude_hat"])
+    if own >= 0.0:
+        e["amp_err_rel"] = abs(own - r["amplitude"]) / r["amplitude"]
     real = r.get("amplitude_realised", 0.0)
     if real > 0.0:
         e["amp_err_rel_realised"] = abs(r["amplitude_hat"] - real) / real
@@ -46,7 +50,7 @@ def _meets(r: dict[str, Any], e: dict[str, float]) -> bool:
         return e["l_err"] <= LOE_TOL
     if r["kind"] == "lip":
         return e["lock_err_deg"] <= math.degrees(LIP_TOL) and e["l_hat"] <= LIP_L_MAX
-    return e["amp_err_rel"] <= AMP_TOL and e["freq_err_rel"] <= FREQ_TOL
+    return e.get("amp_err_rel", math.inf) <= AMP_TOL and e["freq_err_rel"] <= FREQ_TOL
 
 
 def _meets_realised(r: dict[str, Any], e: dict[str, float]) -> bool:
@@ -78,17 +82,19 @@ def summarise(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             delays.append(r["t_detect"] - r["onset"])
         e = _errors(r)
         g = groups.setdefault((r["kind"], r["surface"]),
-                              {"n": 0, "met": 0, "errors": [], "rl": 0, "rl_met": 0})
+                              {"n": 0, "met": 0, "errors": [], "rl": 0, "rl_met": 0,
+                               "hidden": 0})
         g["n"] += 1
         g["met"] += _meets(r, e)
         g["rl"] += bool(r.get("rate_limited", False))
         g["rl_met"] += _meets_realised(r, e)
+        g["hidden"] += bool(e) and r["kind"].startswith("ofc") and "amp_err_rel" not in e
         g["errors"].append(e)
     table = []
     for (kind, surface), g in sorted(groups.items()):
         row = {"kind": kind, "surface": surface, "n": g["n"], "met": g["met"],
                "identified": sum(bool(e) for e in g["errors"]), "rate_limited": g["rl"],
-               "rate_limited_met_realised": g["rl_met"]}
+               "rate_limited_met_realised": g["rl_met"], "amplitude_hidden": g["hidden"]}
         for key in sorted({k for e in g["errors"] for k in e}):
             vals = [e[key] for e in g["errors"] if key in e]
             row[key] = {"median": float(np.median(vals)), "worst": float(np.max(vals))}
@@ -122,15 +128,17 @@ def markdown(summary: dict[str, Any], probe_deg: float) -> str:
         lines += [f"Detection delay (onset to declaration, {d['n']} detected): median "
                   f"{d['median']:.2f} s, worst {d['worst']:.2f} s.", ""]
     lines += ["| kind | surface | n | right kind | meets target | rate-limited (of which "
-              "within target against the realised amplitude) | errors (median / worst) |",
-              "|---|---|---|---|---|---|---|"]
+              "within target against the realised amplitude) | own amplitude hidden by the "
+              "rate limit | errors (median / worst) |",
+              "|---|---|---|---|---|---|---|---|"]
     for row in summary["table"]:
         errs = "; ".join(f"{k} {v['median']:.3g} / {v['worst']:.3g}" for k, v in row.items()
                          if isinstance(v, dict))
-        limited = (f"{row['rate_limited']} ({row['rate_limited_met_realised']})"
-                   if row["kind"].startswith("ofc") else "")
+        ofc = row["kind"].startswith("ofc")
+        limited = f"{row['rate_limited']} ({row['rate_limited_met_realised']})" if ofc else ""
+        hidden = str(row.get("amplitude_hidden", 0)) if ofc else ""
         lines.append(f"| {row['kind']} | {row['surface']} | {row['n']} | {row['identified']} | "
-                     f"{row['met']} | {limited} | {errs} |")
+                     f"{row['met']} | {limited} | {hidden} | {errs} |")
     labels = ["healthy"] + [f"{s}/{k}" for k in FAULTY_KINDS for s in SURFACES]
     preds = sorted({k.split(" -> ")[1] for k in summary["confusion"]},
                    key=lambda x: (labels.index(x) if x in labels else 99, x))
