@@ -19,10 +19,11 @@ phase corrected by the fundamental's lag at each step.
 The further past the limit, the more of each cycle the surface spends slewing at its rate
 limit: its fundamental tends to ``4 / pi`` times the amplitude at which the limit is reached,
 whatever ``A`` is, and the realised amplitude tells ``A`` less and less.  A pure sine's slope
-``d log|F| / d log A`` is 0.9 at 1.1 times that amplitude, 0.5 at 1.3 and 0.2 at 1.5; a
-relative error of the realised amplitude becomes ``1 / slope`` times larger in ``A``.  Below
-:data:`SLOPE_MIN` at the solution the search reports ``None`` (not identifiable) instead of
-an amplitude that the noise on the realised one would make arbitrary.
+``d log|F| / d log A`` is about 0.9 at 1.1 times that amplitude, 0.5 at 1.3 and 0.2 at 1.5
+(the healthy motion on top of a liquid one changes these); a relative error of the realised
+amplitude becomes ``1 / slope`` times larger in ``A``.  Below :data:`SLOPE_MIN` at the
+solution the search reports ``None`` (not identifiable) instead of an amplitude that the
+noise on the realised one would make arbitrary.
 
 Plain Python and numpy; no rclpy.
 """
@@ -36,8 +37,13 @@ import numpy as np
 
 __all__ = ["SLOPE_MIN", "clipped", "fault_amplitude", "realised"]
 
-#: Smallest slope ``d log|realised| / d log A`` at which ``A`` is reported (module docstring).
-SLOPE_MIN = 0.5
+#: Smallest slope ``d log|realised| / d log A`` at which ``A`` is reported (module docstring):
+#: an error of the realised amplitude is then amplified at most four times.  Set on the
+#: identification studies (seeds 1 and 5000, with and without the probe): at 0.5, 14-17 of
+#: the 102 OFCs of each were withheld, some that the motion alone had put within 10 %; at
+#: 0.25, 8-13, and 0-2 of those reported at the right frequency were off by more than 10 %
+#: (worst 13 %).
+SLOPE_MIN = 0.25
 #: Relative tolerance on the realised fundamental, magnitude and phase (rad).
 _TOL = 1e-4
 _MAX_ITER = 12
