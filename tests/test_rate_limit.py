@@ -94,3 +94,12 @@ def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="max_step and stop"):
         fault_amplitude(t, t, 2, False, 1e-2, 5.0, 0.0, 0.5)
     assert fault_amplitude(t, t, 2, False, 0j, 5.0, 0.007, 0.5) is None
+
+
+def test_samples_that_cannot_resolve_the_tone_give_no_amplitude():
+    # two fit samples half a period apart: sin is 0 at both, the tone's phase is unknown
+    f = 5.0
+    t = np.array([-0.1, 0.0, 0.1])
+    u_h = np.zeros(3)
+    assert realised(t, u_h, 1, True, 0.1 + 0j, f, 1e-3, 0.5) == 0j
+    assert fault_amplitude(t, u_h, 1, True, 0.1 + 0j, f, 1e-3, 0.5) is None

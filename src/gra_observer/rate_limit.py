@@ -88,6 +88,11 @@ def realised(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, beta: comp
         Frequency (Hz).
     max_step, stop : float
         The rate limit times the step, and the stops (rad).
+
+    Returns
+    -------
+    complex
+        ``alpha``; 0 when the fit's samples cannot resolve a tone at ``f``.
     """
     w = 2.0 * math.pi * f
     base = _target_base(u_h, solid)
@@ -105,6 +110,8 @@ def realised(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, beta: comp
     c, s = np.cos(w * t[start:]), np.sin(w * t[start:])
     # q ~ a c - b s with alpha = a + j b
     G = np.array([[c @ c, -(c @ s)], [-(c @ s), s @ s]])
+    if not np.linalg.det(G) > 1e-12 * np.trace(G) ** 2:
+        return 0j  # samples that cannot resolve the tone (a few, in phase)
     a, b = np.linalg.solve(G, np.array([c @ q, -(s @ q)]))
     return complex(a, b)
 
