@@ -120,7 +120,7 @@ class OscillationCounter:
             return None
         for s in range(len(l_list)):
             # the surface's motion (amplitude, not amplitude_fault) is what loads the wing
-            kind, conf, _, _, amp, freq, phase = diagnosis[n * s : n * s + 7].tolist()
+            kind, conf, _, _, amp, freq, phase, *_ = diagnosis[n * s : n * (s + 1)].tolist()
             named = (s, int(kind))
             if int(kind) in (liquid, solid_code) and (conf >= confidence
                                                       or named == self.engaged):

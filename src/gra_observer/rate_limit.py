@@ -180,7 +180,7 @@ def fault_amplitude(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, alp
     else:
         return None
     # the local slope at the solution decides (the secant's mixes the phase's steps in)
-    up = realised(*args, beta * (1.0 + _PROBE), f, max_step, stop)
-    if not math.log(abs(up) / abs(got)) / math.log1p(_PROBE) >= SLOPE_MIN:
+    up = abs(realised(*args, beta * (1.0 + _PROBE), f, max_step, stop))
+    if not (up > 0.0 and math.log(up / abs(got)) / math.log1p(_PROBE) >= SLOPE_MIN):
         return None
     return abs(beta), beta

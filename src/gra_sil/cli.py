@@ -365,7 +365,9 @@ def _add_fault_parser(sub: Any) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    default_blas_threads(os.environ)  # for callers of main(); the console script sets them earlier
+    # The console script sets these before numpy loads; a caller of main() has numpy loaded
+    # already, and these still reach its child processes and a scipy loaded later.
+    default_blas_threads(os.environ)
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
