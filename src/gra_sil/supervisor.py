@@ -262,12 +262,16 @@ class Supervisor:
                                                plan.log_dir / f"{name}.log", fork=True)
             for name in plan.composed:  # watched, signalled and stopped as that one process
                 self.procs[name] = self.procs[CONTAINER]
-        # Where to find this run's processes (e.g. to inject faults or stop one by hand).
-        (plan.log_dir / "run.json").write_text(json.dumps({
+        # Where to find this run's processes (e.g. to inject faults or stop one by hand); by a
+        # temporary file and rename, so that a reader never finds it empty or half written.
+        run_json = plan.log_dir / "run.json"
+        partial = run_json.with_name(".run.json.tmp")
+        partial.write_text(json.dumps({
             "domain_id": self.ros.domain_id, "bag": str(plan.bag),
             "pids": {n: p.popen.pid for n, p in self.procs.items()},
             "external": list(plan.external),
         }, indent=2))
+        os.replace(partial, run_json)
         self.ros.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                           self._on_diagnostics, DIAGNOSTICS_QOS)
         self.external.watch(self.ros.node)
