@@ -107,6 +107,21 @@ def test_liquid_ofc_on_ria(base):
     assert abs(d["amplitude"] - DEG) <= 0.10 * DEG and abs(d["frequency"] - 3.0) <= 0.15
 
 
+def test_liquid_ofc_far_past_the_rate_limit_is_not_taken_for_the_probe(base):
+    # 1.95 deg at 9.7 Hz asks 1.5 times roa's rate limit: slewing, roa also drops most of its
+    # probing sines, and that loss shows more in d_hat than the oscillation (the estimator
+    # passes 9.7 Hz weakly); the window fits take 1.3 Hz, the record's residual and the
+    # follower simulated at 9.7 Hz put it right, and its waveform tells the amplitude
+    ev = FaultEvent(surface="roa", kind="ofc_liquid", amplitude=1.95 * DEG, frequency=9.72,
+                    start_time=1.2)
+    r = _run(base, ev, seed=5042, ftc={"probe_amplitude": "1deg"})
+    d, _ = _diag_at(r, 3.2, "roa")
+    assert d["kind"] == 3
+    assert abs(d["frequency"] - 9.72) <= 0.05 * 9.72
+    assert abs(d["amplitude_fault"] - 1.95 * DEG) <= 0.10 * 1.95 * DEG
+    assert d["amplitude"] < 0.9 * d["amplitude_fault"]  # the motion's fundamental is clipped
+
+
 def test_lock_identified_with_position(base):
     ev = FaultEvent(surface="roa", kind="lip", value=5 * DEG, start_time=2.0)
     d, _ = _diag_at(_run(base, ev), 4.0, "roa")
@@ -165,6 +180,17 @@ def test_response_table_from_schur_form_equals_the_dense_solve(diagnoser):
     grid = np.arange(fr._n_grid) * GRID_STEP_HZ
     err = max(float(np.max(np.abs(fr.at(f) - fr.exact(f)))) for f in grid)
     assert err < 1e-9
+
+
+def test_response_kernel_is_the_filters_impulse_response(diagnoser):
+    fr = diagnoser.response
+    h = fr.kernel(1, 50)
+    state, scratch = fr.new_filter(1), np.empty((fr.n, 1))
+    for j in range(50):
+        fr.filter_step(state, np.array([[0.0], [1.0 if j == 0 else 0.0], [0.0]]), scratch)
+        assert np.allclose(state[-fr.nu :, 0], h[j], rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="surface"):
+        fr.kernel(3, 5)
 
 
 def test_response_table_falls_back_to_dense_solves_when_its_check_fails(base, monkeypatch):

@@ -138,7 +138,8 @@ def test_too_short_a_record_after_the_onset_keeps_the_window():
 
 
 def test_sizer_without_record_returns_the_window_estimate():
-    params = SimpleNamespace(record=0.0, f_min=0.9, f_max=11.5)
+    params = SimpleNamespace(record=0.0, f_min=0.9, f_max=11.5, noise_dof=6.0, penalty=8.0,
+                             misfit_max=2.2)
     sizer = FaultSizer(_Identity(), SIGMA, DT, params, 0.2)
     loe = _Fit(FAULT_KINDS["loe"], 0, a=-0.3)
     assert sizer.size(loe, 0.65).a == pytest.approx(-0.35)
@@ -157,7 +158,8 @@ def test_sizer_refines_a_close_window_guess_and_keeps_a_far_one():
     # too late for a record, and the window's estimate is kept rather than a worse one
     n, amp, f, phase = N_ROWS, AMP, FREQ, PHASE
     t, d = _noisy_tone(0, seed=2)
-    params = SimpleNamespace(record=n * DT, f_min=0.9, f_max=11.5)
+    params = SimpleNamespace(record=n * DT, f_min=0.9, f_max=11.5, noise_dof=6.0,
+                             penalty=8.0, misfit_max=2.2)
     sizer = FaultSizer(_Identity(), SIGMA, DT, params, 0.2)
     for k in range(n):
         sizer.push(np.concatenate([[t[k]], d[k], np.zeros(NU * NU)]), np.zeros(NU))

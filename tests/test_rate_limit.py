@@ -9,7 +9,15 @@ import pytest
 from gra_design.actuator import ActuatorParams
 from gra_faults.bank import ActuatorBank
 from gra_faults.faults import FaultSpec
-from gra_observer.rate_limit import SLOPE_MIN, clipped, fault_amplitude, realised
+from gra_observer.rate_limit import (
+    AMPLIFICATION_MAX,
+    SLOPE_MIN,
+    clipped,
+    fault_amplitude,
+    realised,
+    slope,
+    waveform_fit,
+)
 
 DEG = math.pi / 180.0
 DT = 0.005
@@ -75,14 +83,68 @@ def test_an_unclipped_oscillation_is_its_own_amplitude():
     assert abs(alpha) == pytest.approx(1.0 * DEG, rel=1e-3)
 
 
-def test_far_past_the_rate_limit_the_amplitude_is_not_identifiable():
-    # 3 deg at 10 Hz asks 2.4 times the rate limit: the surface slews at it all the time,
-    # and its motion would be the same for any larger amplitude
-    t, u_h, delta, step, stop, _ = _bank_run("ofc_solid", 3.0 * DEG, 10.0)
-    alpha = _fundamental(t[SETTLE:], delta[SETTLE:], 10.0)
-    assert fault_amplitude(t, u_h, SETTLE, True, alpha, 10.0, step, stop) is None
-    bigger = realised(t, u_h, SETTLE, True, 4.0 * DEG * 1j, 10.0, step, stop)
-    assert abs(abs(bigger) / abs(alpha) - 1.0) < 0.1 * SLOPE_MIN
+def _noisy_fit(kind, amp_deg, freq, sigma=0.05 * DEG, seed=3, f_start=None):
+    """The waveform fit of the bank's motion observed directly (the identity for the
+    estimator), with white noise of ``sigma``, started from the fundamental's amplitude:
+    ``beta``, the residual per sample (noise variances), the deviation of ``log A`` over
+    the one it would have unclipped, and the frequency (started at ``f_start``)."""
+    t, u_h, delta, step, stop, _ = _bank_run(kind, amp_deg * DEG, freq)
+    solid = kind == "ofc_solid"
+    noise = sigma * np.random.default_rng(seed).standard_normal(t.size)
+    observed = ((delta - u_h + noise) / sigma)[SETTLE:, None]
+    f0 = freq if f_start is None else f_start
+    alpha = _fundamental(t[SETTLE:], (delta - (0.0 if solid else u_h) + noise)[SETTLE:], f0)
+    _, start = fault_amplitude(t, u_h, SETTLE, solid, alpha, f0, step, stop)
+    got = waveform_fit(t, u_h, SETTLE, solid, start, f0, step, stop, observed,
+                       lambda d: d[:, None] / sigma)
+    assert got is not None
+    return got.beta, got.misfit, got.std / got.std_free, got.f
+
+
+@pytest.mark.parametrize(("kind", "amp_deg", "freq"), [
+    ("ofc_solid", 2.0, 9.0), ("ofc_liquid", 2.0, 10.0), ("ofc_liquid", 3.0, 10.0)])
+def test_the_waveform_tells_the_amplitude_past_the_rate_limit(kind, amp_deg, freq):
+    # 1.4, 1.6 and 2.4 times the rate limit, where the fundamental hardly grows with the
+    # amplitude (slope about 0.5, 0.2 and 0); a liquid OFC also takes its surface's healthy
+    # motion, more as A grows
+    beta, misfit, amplification, _ = _noisy_fit(kind, amp_deg, freq)
+    assert amplification <= AMPLIFICATION_MAX
+    assert abs(beta) == pytest.approx(amp_deg * DEG, rel=0.015)
+    assert misfit < 1.2  # the noise's own: the waveform is explained
+
+
+def test_far_past_the_rate_limit_a_solid_ofc_is_not_identifiable():
+    # 3 deg at 10 Hz solid: the surface slews at its limit all the time, and its motion
+    # would be the same for any larger amplitude
+    _, _, amplification, _ = _noisy_fit("ofc_solid", 3.0, 10.0)
+    assert not amplification <= AMPLIFICATION_MAX
+    # nor by its fundamental: it hardly grows with the amplitude
+    t, u_h, delta, step, stop, truth = _bank_run("ofc_solid", 3.0 * DEG, 10.0)
+    assert slope(t, u_h, SETTLE, True, truth, 10.0, step, stop) < SLOPE_MIN
+
+
+def test_the_frequency_is_fitted_with_the_waveform():
+    # a tone fitted to the clipped motion can sit a per cent off; over a record of twenty
+    # cycles that distorts the waveform, and the fit takes the frequency back
+    beta, misfit, _, f = _noisy_fit("ofc_liquid", 2.0, 10.0, f_start=10.1)
+    assert f == pytest.approx(10.0, rel=1e-3)
+    assert abs(beta) == pytest.approx(2.0 * DEG, rel=0.015)
+    assert misfit < 1.2
+
+
+def test_slope_is_one_where_the_surface_follows():
+    t, u_h, _, step, stop, truth = _bank_run("ofc_liquid", 1.0 * DEG, 5.0)
+    assert slope(t, u_h, SETTLE, False, truth, 5.0, step, stop) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_waveform_fit_names_bad_arguments():
+    t = np.arange(10) * DT
+    with pytest.raises(ValueError, match="observed: need shape"):
+        waveform_fit(t, t, 2, False, 1e-2, 5.0, 0.007, 0.5, np.zeros((7, 1)),
+                     lambda d: d[:, None])
+    with pytest.raises(ValueError, match="beta and f must be non-zero"):
+        waveform_fit(t, t, 2, False, 0j, 5.0, 0.007, 0.5, np.zeros((8, 1)),
+                     lambda d: d[:, None])
 
 
 def test_bad_arguments_are_named():

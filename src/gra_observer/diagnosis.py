@@ -256,7 +256,7 @@ class Diagnoser:
         servo = designed.dm.servo
         self._sizer = FaultSizer(self.response, designed.d_cov, dt, p,
                                  self._candidates.resolution, None if servo is None else
-                                 (servo.max_rate * dt, servo.max_deflection))
+                                 (servo.max_rate * dt, servo.max_deflection), _PEAK_RATIO)
         self.reset()
 
     def reset(self) -> None:

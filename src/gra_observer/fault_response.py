@@ -152,6 +152,28 @@ class FaultResponse:
         w = x - q
         return (1.0 - w) * self._grid[q] + w * self._grid[q + 1]
 
+    def kernel(self, surface: int, length: int) -> np.ndarray:
+        """The first ``length`` samples of the impulse response of ``d_hat`` (all channels)
+        to a deflection error on ``surface``, shape (length, nu): ``h[0]`` is the response
+        in the step of the input, as :meth:`filter_step` gives it, so that ``d_hat[k] =
+        sum_j h[j] d[k - j]`` (the map is Schur, the response decays: the spectral radius
+        is checked at set-up).
+
+        Raises
+        ------
+        ValueError
+            If ``surface`` or ``length`` is out of range.
+        """
+        if not 0 <= surface < self.nu or length < 1:
+            raise ValueError(f"kernel: need 0 <= surface < {self.nu} and length >= 1, got "
+                             f"{surface} and {length}")
+        s = self.N[:, surface].copy()
+        out = np.empty((length, self.nu))
+        for j in range(length):
+            out[j] = s[self.n - self.nu :]
+            s = self.M @ s
+        return out
+
     def new_filter(self, columns: int) -> np.ndarray:
         """A zero filter state for ``columns`` regressors (:meth:`filter_step`)."""
         return np.zeros((self.n, columns))

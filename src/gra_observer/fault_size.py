@@ -33,8 +33,12 @@ runs (1.85 s records, 1-10 Hz) the error of a fitted ria amplitude fell from 0.0
 (median over 76 records) to 0.018-0.020 deg.
 
 An oscillation's fitted ``alpha`` is the fundamental of the surface's motion; when the rate
-limit clips that motion, the fault's own amplitude is recovered from it through the record's
-healthy deflections (:mod:`gra_observer.rate_limit`).
+limit clips that motion, the fault's own oscillation is fitted on the whole simulated waveform
+through the record's healthy deflections (:meth:`FaultRecord.waveform`,
+:mod:`gra_observer.rate_limit`).  The clipped motion of a liquid OFC also lacks part of the
+surface's healthy motion, which can show in ``d_hat`` more than the oscillation itself: the
+strongest tone left in the record's residual is tried as the oscillation's frequency, and kept
+when its waveform explains the record better (:meth:`FaultSizer._rival`).
 
 A lock's position is the window's (a mean; its error is far within the target).  Plain
 numpy; the record is a ring buffer of the diagnosis's own rows and of ``u_h``.
@@ -44,15 +48,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from gra_contract.topics import FAULT_KINDS
-from gra_observer.rate_limit import fault_amplitude
+from gra_observer.rate_limit import (
+    AMPLIFICATION_MAX,
+    SLOPE_MIN,
+    clipped,
+    fault_amplitude,
+    follow,
+    slope,
+    waveform_fit,
+)
 from gra_observer.tone_search import _golden
 
-__all__ = ["FaultRecord", "FaultSizer", "change_index", "whitening"]
+__all__ = ["FaultRecord", "FaultSizer", "Wave", "change_index", "whitening"]
 
 _LOE, _OFC_LIQUID, _OFC_SOLID = (FAULT_KINDS[k] for k in ("loe", "ofc_liquid", "ofc_solid"))
 #: Time skipped after an identified fault's estimated onset before its record counts (s):
@@ -61,6 +73,9 @@ _LOE, _OFC_LIQUID, _OFC_SOLID = (FAULT_KINDS[k] for k in ("loe", "ofc_liquid", "
 SETTLE = 0.15
 #: Shortest record after the onset's transient (s) whose estimate replaces the window's.
 RECORD_MIN = 0.5
+#: Levenberg-Marquardt steps of a clipped oscillation's waveform fit started from the
+#: previous evaluation's estimate (0.1 s earlier, close): each evaluation refines it further.
+WARM_STEPS = 1
 
 
 def whitening(noise: np.ndarray) -> np.ndarray:
@@ -99,6 +114,19 @@ def change_index(gain: np.ndarray) -> int:
     return int(np.argmax(tail))
 
 
+class Wave(NamedTuple):
+    """An oscillation's own size from its record (:meth:`FaultRecord.waveform`)."""
+
+    beta: complex  # the fault's oscillation, Re(beta exp(j 2 pi f t)) (rad)
+    f: float  # its frequency (Hz)
+    rss: float  # residual sum of squares of the whitened d_hat it leaves
+    misfit: float  # the same per sample (noise variances: about 1 when it fits)
+    std: float  # standard deviation of log |beta| (0: the motion is the fault's)
+    std_free: float  # the same, were the oscillation not clipped
+    clipped: bool  # whether the rate limit or the stops clip it
+    slope: float = 1.0  # d log|fundamental| / d log A at beta (a solid OFC's; else 1)
+
+
 class FaultRecord:
     """Ring buffer of the last ``rows`` diagnosis rows, and the fixed-hypothesis estimates
     over it (module docstring).
@@ -128,6 +156,7 @@ class FaultRecord:
         self._buf = np.zeros((rows, 1 + nu + nu * nu))
         self._u_h = np.zeros((rows, nu))
         self._count = 0
+        self._kernels: dict[int, tuple[int, np.ndarray]] = {}  # _respond's, per surface
 
     def reset(self) -> None:
         """Empty the record."""
@@ -249,20 +278,45 @@ class FaultRecord:
         alpha_hat, _ = self._tone(t, target, i, f_hat)
         return alpha_hat, f_hat, start - self.settle
 
-    def fault_amplitude(self, surface: int, solid: bool, alpha: complex, f: float,
-                        onset: int, limits: tuple[float, float],
-                        guess: complex | None = None) -> tuple[float, complex] | None:
-        """The fault's own amplitude behind the realised oscillation ``alpha`` at ``f`` on
-        ``surface`` from the record's ``onset`` on (:func:`gra_observer.rate_limit.
-        fault_amplitude`, started one sample before the onset, where the surface is at its
-        healthy deflection), and the complex amplitude found; ``None`` when not identifiable.
+    def _respond(self, surface: int):
+        """``d -> `` the whitened ``d_hat`` that a deflection error ``d`` on ``surface``
+        gives (zero before its first sample; :meth:`FaultResponse.kernel`), by FFT
+        convolution with the kernel, transformed once per surface."""
+        got = self._kernels.get(surface)
+        if got is None:
+            h = self.response.kernel(surface, self.rows) @ self.whiten.T
+            nfft = 1 << int(math.ceil(math.log2(2 * self.rows)))
+            got = self._kernels[surface] = (nfft, np.fft.rfft(h, n=nfft, axis=0))
+        nfft, H = got
+
+        def respond(d: np.ndarray) -> np.ndarray:
+            return np.fft.irfft(np.fft.rfft(d, n=nfft)[:, None] * H, n=nfft, axis=0)[: d.size]
+
+        return respond
+
+    def waveform(self, surface: int, solid: bool, alpha: complex, f: float, onset: int,
+                 limits: tuple[float, float], noise_dof: float,
+                 guess: tuple[complex, float] | None = None) -> Wave | None:
+        """The fault's own oscillation behind the realised ``alpha`` at ``f`` on ``surface``
+        from the record's ``onset`` on (:class:`Wave`); ``None`` when the record is too short
+        or the fit fails.
+
+        An oscillation the surface follows unclipped is its own (``beta = alpha``, deviation
+        0).  A clipped one is fitted on its whole waveform (:func:`gra_observer.rate_limit.
+        waveform_fit`), started from the amplitude whose fundamental is ``alpha``
+        (:func:`gra_observer.rate_limit.fault_amplitude`) or from ``guess``, its frequency
+        fitted too (the tone's, ``f``, can sit a per cent off).  The follower is
+        simulated from one sample before the onset, where the surface is at its healthy
+        deflection.
 
         Parameters
         ----------
         limits : (float, float)
             The rate limit times the step, and the stops (rad).
-        guess : complex, optional
-            The previous estimate, where the search starts.
+        noise_dof : float
+            Correlated samples of ``d_hat`` that count as one.
+        guess : (complex, float), optional
+            The previous estimate of ``beta`` and ``f``.
         """
         t = self._ordered(self._buf)[:, 0]
         u_h = self._ordered(self._u_h)[:, surface]
@@ -270,8 +324,74 @@ class FaultRecord:
         fit_from = onset - first + self.settle
         if t.size - first < 3 or fit_from >= t.size - first - 1:
             return None
-        return fault_amplitude(t[first:], u_h[first:], fit_from, solid, alpha, f, *limits,
-                               guess=guess)
+        t, u_h = t[first:], u_h[first:]
+        respond = self._respond(surface)
+        _, ys, _ = self._data()
+        observed = ys[first + fit_from :]
+        if not clipped(t, u_h, solid, alpha, f, *limits):
+            d = follow(t, u_h, solid, alpha, f, *limits) - u_h
+            r = observed - respond(d)[fit_from:]
+            rss = float(np.sum(r * r))
+            return Wave(alpha, f, rss, rss / r.size, 0.0, 0.0, False)
+        warm = guess is not None and abs(guess[0]) > 0.0
+        if warm:
+            start, f = guess
+        else:
+            found = fault_amplitude(t, u_h, fit_from, solid, alpha, f, *limits)
+            if found is None:
+                return None
+            start = found[1]
+        got = waveform_fit(t, u_h, fit_from, solid, start, f, *limits, observed, respond,
+                           noise_dof, WARM_STEPS if warm else 10)
+        if got is None:
+            return None
+        return Wave(*got, True, slope(t, u_h, fit_from, True, got.beta, got.f, *limits)
+                    if solid else 1.0)
+
+    def residual_peak(self, surface: int, solid: bool, alpha: complex, f: float, onset: int,
+                      f_band: tuple[float, float], peak_ratio: float) -> float | None:
+        """The frequency of the strongest tone left in the record from ``onset`` on once the
+        oscillation ``alpha`` at ``f`` is removed (the periodogram of the whitened residual,
+        channels summed, Hann window), more than three record bins from ``f`` and standing
+        ``peak_ratio`` above the band's median; ``None`` if there is none."""
+        t, target = self._target(surface, solid, onset)
+        if t.size < 16:
+            return None
+        c = self.whiten @ self.response.at(f)[:, surface]
+        res = target - ((alpha * np.exp(2j * math.pi * f * t))[:, None] * c[None, :]).real
+        nfft = 1 << int(math.ceil(math.log2(2 * t.size)))
+        F = np.fft.rfft((res - res.mean(axis=0)) * np.hanning(t.size)[:, None], n=nfft, axis=0)
+        spec = np.sum(F.real * F.real + F.imag * F.imag, axis=1)
+        freqs = np.fft.rfftfreq(nfft, float(t[1] - t[0]))
+        band = (freqs >= f_band[0]) & (freqs <= f_band[1])
+        if np.count_nonzero(band) < 3:
+            return None
+        med = float(np.median(spec[band]))
+        spec = np.where(band & (np.abs(freqs - f) > 3.0 / (t[-1] - t[0])), spec, 0.0)
+        q = int(np.argmax(spec))
+        return float(freqs[q]) if spec[q] > peak_ratio * med else None
+
+    def tone_at(self, surface: int, solid: bool, f: float, onset: int) -> complex:
+        """The single-tone least-squares ``alpha`` at ``f`` of the record from ``onset`` on."""
+        t, target = self._target(surface, solid, onset)
+        return self._tone(t, target, surface, f)[0]
+
+    def tone_near(self, surface: int, solid: bool, f: float, half_width: float, onset: int,
+                  f_band: tuple[float, float]) -> tuple[complex, float]:
+        """``(alpha, f)``: the single-tone least squares of the record from ``onset`` on, its
+        frequency refined by golden section within ``half_width`` of ``f``."""
+        t, target = self._target(surface, solid, onset)
+        lo, hi = max(f - half_width, f_band[0]), min(f + half_width, f_band[1])
+        f_hat = _golden(lambda fs: [-self._tone(t, target, surface, fk)[1] for fk in fs],
+                        np.array([lo]), np.array([hi]))[0]
+        return self._tone(t, target, surface, f_hat)[0], f_hat
+
+    def _target(self, surface: int, solid: bool, onset: int) -> tuple[np.ndarray, np.ndarray]:
+        """``t`` and the whitened target of an oscillation's fit (``d_hat``, plus the
+        surface's filtered ``u_h`` for a solid one) from ``onset`` on, the transient skipped."""
+        t, ys, ps = self._data()
+        start = onset + self.settle
+        return t[start:], (ys + ps[:, :, surface] if solid else ys)[start:]
 
 
 class FaultSizer:
@@ -286,7 +406,7 @@ class FaultSizer:
     dt : float
         Step (s).
     params : gra_observer.diagnosis.DiagnosisParams
-        ``record`` (s), ``f_min``, ``f_max``.
+        ``record`` (s), ``f_min``, ``f_max``, ``noise_dof``, ``penalty``, ``misfit_max``.
     f_bin : float
         The window periodogram's bin (Hz): the half-width of the frequency search around
         the window's estimate.
@@ -297,9 +417,11 @@ class FaultSizer:
     """
 
     def __init__(self, response, noise: np.ndarray, dt: float, params: Any,
-                 f_bin: float, limits: tuple[float, float] | None = None) -> None:
+                 f_bin: float, limits: tuple[float, float] | None = None,
+                 peak_ratio: float = 8.0) -> None:
         self._last: Any = None  # the previous sized fit: the onset's hypothesis
-        self._beta: complex | None = None  # its fault's own complex amplitude
+        self._guess: tuple[complex, float] | None = None  # its fault's own beta and f
+        self._moved = False  # its frequency was taken from the record's residual
         self.limits = limits
         rows = int(round(params.record / dt))
         self.record = (FaultRecord(response, noise, rows, int(round(SETTLE / dt)))
@@ -307,10 +429,14 @@ class FaultSizer:
         self.min_rows = max(int(round(RECORD_MIN / dt)), 1)
         self.band = (float(params.f_min), float(params.f_max))
         self.f_bin = float(f_bin)
+        self.noise_dof, self.penalty = float(params.noise_dof), float(params.penalty)
+        self.misfit_max = float(params.misfit_max)
+        self.peak_ratio = float(peak_ratio)
 
     def reset(self) -> None:
         self._last = None
-        self._beta = None
+        self._guess = None
+        self._moved = False
         if self.record is not None:
             self.record.reset()
 
@@ -326,8 +452,9 @@ class FaultSizer:
         onset is sought with the previous estimate over the record when there is one of
         the same kind and surface (:meth:`FaultRecord.oscillation`).  An oscillation sized
         over the record also gets its own amplitude, ``demand`` (:meth:`FaultRecord.
-        fault_amplitude`; -1 when the clipped motion cannot tell it); the window's keeps
-        ``demand`` -1."""
+        waveform`; -1 when the clipping makes it more than ``AMPLIFICATION_MAX`` times less
+        certain than the motion), and may move to a clipped oscillation that explains the
+        record better (:meth:`_rival`); the window's keeps ``demand`` -1."""
         rec = self.record
         if fit.kind == _LOE:
             a = None if rec is None else rec.loe(fit.surface, fit.a, self.min_rows)
@@ -335,22 +462,62 @@ class FaultSizer:
         if rec is None or fit.kind not in (_OFC_LIQUID, _OFC_SOLID):
             return fit
         last = self._last
-        hyp = last if last is not None and (last.kind, last.surface) == (
-            fit.kind, fit.surface) else fit
+        same = last is not None and (last.kind, last.surface) == (fit.kind, fit.surface)
+        hyp = last if same else fit
         solid = fit.kind == _OFC_SOLID
+        moved = same and self._moved  # then searched around its own frequency, not the window's
         out = rec.oscillation(fit.surface, solid, hyp.alpha, hyp.f, self.f_bin, self.band,
-                              self.min_rows, f_centre=fit.f)
+                              self.min_rows, f_centre=hyp.f if moved else fit.f)
         if out is None:
-            self._last = self._beta = None
+            self._last = self._guess = None
+            self._moved = False
             return fit
         alpha, f, onset = out
         if self.limits is None:
-            demand = abs(alpha)
-        else:
-            guess = self._beta if hyp is last else None
-            found = rec.fault_amplitude(fit.surface, solid, alpha, f, onset, self.limits,
-                                        guess=guess)
-            self._beta = None if found is None else found[1]
-            demand = -1.0 if found is None else found[0]
+            self._last = replace(fit, alpha=alpha, f=f, demand=abs(alpha))
+            return self._last
+        wave = rec.waveform(fit.surface, solid, alpha, f, onset, self.limits, self.noise_dof,
+                            guess=self._guess if same else None)
+        # another oscillation can hide only behind one whose waveform does not fit the record
+        rival = (None if wave is not None and wave.misfit <= self.misfit_max
+                 else self._rival(fit.surface, solid, alpha, f, onset, wave))
+        if rival is not None:
+            (alpha, f, wave), moved = rival, True
+        if wave is not None and wave.clipped and self.band[0] <= wave.f <= self.band[1]:
+            # the waveform's frequency, and the motion's fundamental at it
+            f = wave.f
+            alpha = rec.tone_at(fit.surface, solid, f, onset)
+        self._moved = moved
+        self._guess = None if wave is None else (wave.beta, wave.f)
+        known = wave is not None and (not wave.clipped or (
+            wave.std <= AMPLIFICATION_MAX * wave.std_free and wave.misfit <= self.misfit_max
+            and wave.slope >= SLOPE_MIN))
+        demand = abs(wave.beta) if known else -1.0
         self._last = replace(fit, alpha=alpha, f=f, demand=demand)
         return self._last
+
+    def _rival(self, surface: int, solid: bool, alpha: complex, f: float, onset: int,
+               wave: Wave | None) -> tuple[complex, float, Wave] | None:
+        """An oscillation at another frequency, clipped by the rate limit, that explains the
+        record better than the one at ``f`` by one parameter's penalty: ``(alpha, f, wave)``,
+        or ``None``.
+
+        A liquid OFC far past the rate limit also takes most of the healthy motion from its
+        surface, and that loss (of a probing signal's sines, say) can outweigh, in ``d_hat``,
+        the oscillation's own fundamental, which the estimator passes weakly at 8-10 Hz: the
+        window's single-tone fits then take the loss's frequency for the oscillation's.  The
+        oscillation itself is then the strongest tone left in the record's residual, and the
+        follower simulated at its frequency predicts the loss as well
+        (:meth:`FaultRecord.waveform`)."""
+        rec = self.record
+        f2 = rec.residual_peak(surface, solid, alpha, f, onset, self.band, self.peak_ratio)
+        if f2 is None:
+            return None
+        alpha2, f2 = rec.tone_near(surface, solid, f2, self.f_bin, onset, self.band)
+        wave2 = rec.waveform(surface, solid, alpha2, f2, onset, self.limits, self.noise_dof)
+        if wave2 is None or not wave2.clipped:
+            return None
+        here = math.inf if wave is None else wave.rss
+        if not wave2.rss < here - 2.0 * self.noise_dof * self.penalty:
+            return None
+        return alpha2, f2, wave2
