@@ -342,7 +342,7 @@ class FaultRecord:
                 return None
             start = found[1]
         got = waveform_fit(t, u_h, fit_from, solid, start, f, *limits, observed, respond,
-                           noise_dof, WARM_STEPS if warm else 10)
+                           noise_dof, WARM_STEPS if warm else None)
         if got is None:
             return None
         return Wave(*got, True, slope(t, u_h, fit_from, True, got.beta, got.f, *limits)
@@ -453,8 +453,10 @@ class FaultSizer:
         the same kind and surface (:meth:`FaultRecord.oscillation`).  An oscillation sized
         over the record also gets its own amplitude, ``demand`` (:meth:`FaultRecord.
         waveform`; -1 when the clipping makes it more than ``AMPLIFICATION_MAX`` times less
-        certain than the motion), and may move to a clipped oscillation that explains the
-        record better (:meth:`_rival`); the window's keeps ``demand`` -1."""
+        certain than the motion, when the waveform does not fit the record down to
+        ``misfit_max``, or, for a solid OFC, when its fundamental's slope is below
+        ``SLOPE_MIN``), and may move to a clipped oscillation that explains the record better
+        (:meth:`_rival`); the window's keeps ``demand`` -1."""
         rec = self.record
         if fit.kind == _LOE:
             a = None if rec is None else rec.loe(fit.surface, fit.a, self.min_rows)

@@ -240,7 +240,7 @@ def slope(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, beta: complex
 def waveform_fit(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, beta: complex,
                  f: float, max_step: float, stop: float, observed: np.ndarray,
                  respond: Callable[[np.ndarray], np.ndarray], noise_dof: float = 1.0,
-                 iterations: int = _LM_ITER) -> WaveFit | None:
+                 iterations: int | None = None) -> WaveFit | None:
     """The fault's oscillation (``beta``, ``f``) whose clipped motion best explains what was
     observed, by nonlinear least squares on the whole waveform (module docstring):
     Levenberg-Marquardt (Marquardt, *J. SIAM* 11(2), 1963) on ``log A``, the phase at the
@@ -269,9 +269,9 @@ def waveform_fit(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, beta: 
     noise_dof : float
         Correlated samples that count as one (the diagnosis's): the residual's variance is
         that many times a white one's.
-    iterations : int
-        Most Levenberg-Marquardt steps (fewer from a start that is already close: the
-        previous evaluation's estimate, which the next one refines further).
+    iterations : int, optional
+        Most Levenberg-Marquardt steps (default ten; fewer from a start that is already
+        close: the previous evaluation's estimate, which the next one refines further).
 
     Returns
     -------
@@ -298,7 +298,7 @@ def waveform_fit(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, beta: 
     steps = np.array([_LM_STEP, _LM_STEP,
                       _LM_STEP / (2.0 * math.pi * max(float(t[-1]) - t_mid, 1e-9))])
     got = _levenberg_marquardt(resid, np.array([math.log(abs(mid)), cmath.phase(mid), f]),
-                               steps, iterations)
+                               steps, _LM_ITER if iterations is None else iterations)
     if got is None:
         return None
     theta, rss, G = got
