@@ -56,6 +56,7 @@ from gra_contract.topics import FAULT_KINDS
 from gra_observer.rate_limit import (
     AMPLIFICATION_MAX,
     SLOPE_MIN,
+    WaveFit,
     clipped,
     fault_amplitude,
     follow,
@@ -117,14 +118,18 @@ def change_index(gain: np.ndarray) -> int:
 class Wave(NamedTuple):
     """An oscillation's own size from its record (:meth:`FaultRecord.waveform`)."""
 
-    beta: complex  # the fault's oscillation, Re(beta exp(j 2 pi f t)) (rad)
-    f: float  # its frequency (Hz)
-    rss: float  # residual sum of squares of the whitened d_hat it leaves
-    misfit: float  # the same per sample (noise variances: about 1 when it fits)
-    std: float  # standard deviation of log |beta| (0: the motion is the fault's)
-    std_free: float  # the same, were the oscillation not clipped
+    fit: WaveFit  # its oscillation, frequency, residual and deviations (std 0: unclipped)
     clipped: bool  # whether the rate limit or the stops clip it
     slope: float = 1.0  # d log|fundamental| / d log A at beta (a solid OFC's; else 1)
+
+    def tells_amplitude(self, misfit_max: float) -> bool:
+        """Whether the fault's own amplitude is known from it: unclipped, or the clipping
+        makes it at most ``AMPLIFICATION_MAX`` times less certain, the waveform fits the
+        record down to ``misfit_max`` and (a solid OFC) the fundamental's slope is at least
+        ``SLOPE_MIN``."""
+        fit = self.fit
+        return not self.clipped or (fit.std <= AMPLIFICATION_MAX * fit.std_free
+                                    and fit.misfit <= misfit_max and self.slope >= SLOPE_MIN)
 
 
 class FaultRecord:
@@ -157,12 +162,14 @@ class FaultRecord:
         self._u_h = np.zeros((rows, nu))
         self._count = 0
         self._kernels: dict[int, tuple[int, np.ndarray]] = {}  # _respond's, per surface
+        self._ready: tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 
     def reset(self) -> None:
         """Empty the record."""
         self._buf[:] = 0.0
         self._u_h[:] = 0.0
         self._count = 0
+        self._ready = None
 
     def push(self, row: np.ndarray, u_h: Any) -> None:
         """Append one diagnosis row (``t``, ``d_hat`` (nu), filtered ``u_h`` (nu x nu)) and the
@@ -178,11 +185,15 @@ class FaultRecord:
 
     def _data(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t``, the whitened ``d_hat`` and filtered ``u_h`` of the record, oldest first (as
-        ``Diagnoser._window``, whose whitening is by each channel's deviation)."""
+        ``Diagnoser._window``, whose whitening is by each channel's deviation).  Formed once
+        per pushed row, however many fits of an evaluation read it (they only read it)."""
+        if self._ready is not None and self._ready[0] == self._count:
+            return self._ready[1]
         nu = self.nu
         buf = self._ordered(self._buf)
         ys = buf[:, 1 : 1 + nu] @ self.whiten.T
         ps = np.matmul(self.whiten, buf[:, 1 + nu :].reshape(-1, nu, nu))
+        self._ready = (self._count, (buf[:, 0], ys, ps))
         return buf[:, 0], ys, ps
 
     def _tone(self, t: np.ndarray, target: np.ndarray, i: int,
@@ -272,11 +283,17 @@ class FaultRecord:
         grid = np.arange(max(f - half_width, f_band[0]), min(f + half_width, f_band[1])
                          + 0.5 * step, step)
         best = float(grid[int(np.argmax([self._tone(t, target, i, fk)[1] for fk in grid]))])
-        lo, hi = max(best - step, f_band[0]), min(best + step, f_band[1])
-        f_hat = _golden(lambda fs: [-self._tone(t, target, i, fk)[1] for fk in fs],
-                        np.array([lo]), np.array([hi]))[0]
-        alpha_hat, _ = self._tone(t, target, i, f_hat)
+        alpha_hat, f_hat = self._refine(t, target, i, max(best - step, f_band[0]),
+                                        min(best + step, f_band[1]))
         return alpha_hat, f_hat, start - self.settle
+
+    def _refine(self, t: np.ndarray, target: np.ndarray, surface: int, lo: float,
+                hi: float) -> tuple[complex, float]:
+        """``(alpha, f)``: the single tone of ``target`` whose frequency in ``[lo, hi]``
+        explains most of it (golden section; unimodal there), and its least squares."""
+        f_hat = _golden(lambda fs: [-self._tone(t, target, surface, fk)[1] for fk in fs],
+                        np.array([lo]), np.array([hi]))[0]
+        return self._tone(t, target, surface, f_hat)[0], f_hat
 
     def _respond(self, surface: int):
         """``d -> `` the whitened ``d_hat`` that a deflection error ``d`` on ``surface``
@@ -318,21 +335,19 @@ class FaultRecord:
         guess : (complex, float), optional
             The previous estimate of ``beta`` and ``f``.
         """
-        t = self._ordered(self._buf)[:, 0]
-        u_h = self._ordered(self._u_h)[:, surface]
+        t, ys, _ = self._data()
         first = max(onset - 1, 0)
         fit_from = onset - first + self.settle
         if t.size - first < 3 or fit_from >= t.size - first - 1:
             return None
-        t, u_h = t[first:], u_h[first:]
+        t, u_h = t[first:], self._ordered(self._u_h)[first:, surface]
         respond = self._respond(surface)
-        _, ys, _ = self._data()
         observed = ys[first + fit_from :]
         if not clipped(t, u_h, solid, alpha, f, *limits):
             d = follow(t, u_h, solid, alpha, f, *limits) - u_h
             r = observed - respond(d)[fit_from:]
             rss = float(np.sum(r * r))
-            return Wave(alpha, f, rss, rss / r.size, 0.0, 0.0, False)
+            return Wave(WaveFit(alpha, f, rss, rss / r.size, 0.0, 0.0), False)
         warm = guess is not None and abs(guess[0]) > 0.0
         if warm:
             start, f = guess
@@ -345,7 +360,7 @@ class FaultRecord:
                            noise_dof, WARM_STEPS if warm else None)
         if got is None:
             return None
-        return Wave(*got, True, slope(t, u_h, fit_from, True, got.beta, got.f, *limits)
+        return Wave(got, True, slope(t, u_h, fit_from, True, got.beta, got.f, *limits)
                     if solid else 1.0)
 
     def residual_peak(self, surface: int, solid: bool, alpha: complex, f: float, onset: int,
@@ -381,10 +396,8 @@ class FaultRecord:
         """``(alpha, f)``: the single-tone least squares of the record from ``onset`` on, its
         frequency refined by golden section within ``half_width`` of ``f``."""
         t, target = self._target(surface, solid, onset)
-        lo, hi = max(f - half_width, f_band[0]), min(f + half_width, f_band[1])
-        f_hat = _golden(lambda fs: [-self._tone(t, target, surface, fk)[1] for fk in fs],
-                        np.array([lo]), np.array([hi]))[0]
-        return self._tone(t, target, surface, f_hat)[0], f_hat
+        return self._refine(t, target, surface, max(f - half_width, f_band[0]),
+                            min(f + half_width, f_band[1]))
 
     def _target(self, surface: int, solid: bool, onset: int) -> tuple[np.ndarray, np.ndarray]:
         """``t`` and the whitened target of an oscillation's fit (``d_hat``, plus the
@@ -481,20 +494,18 @@ class FaultSizer:
         wave = rec.waveform(fit.surface, solid, alpha, f, onset, self.limits, self.noise_dof,
                             guess=self._guess if same else None)
         # another oscillation can hide only behind one whose waveform does not fit the record
-        rival = (None if wave is not None and wave.misfit <= self.misfit_max
+        rival = (None if wave is not None and wave.fit.misfit <= self.misfit_max
                  else self._rival(fit.surface, solid, alpha, f, onset, wave))
         if rival is not None:
             (alpha, f, wave), moved = rival, True
-        if wave is not None and wave.clipped and self.band[0] <= wave.f <= self.band[1]:
+        if wave is not None and wave.clipped and self.band[0] <= wave.fit.f <= self.band[1]:
             # the waveform's frequency, and the motion's fundamental at it
-            f = wave.f
+            f = wave.fit.f
             alpha = rec.tone_at(fit.surface, solid, f, onset)
         self._moved = moved
-        self._guess = None if wave is None else (wave.beta, wave.f)
-        known = wave is not None and (not wave.clipped or (
-            wave.std <= AMPLIFICATION_MAX * wave.std_free and wave.misfit <= self.misfit_max
-            and wave.slope >= SLOPE_MIN))
-        demand = abs(wave.beta) if known else -1.0
+        self._guess = None if wave is None else (wave.fit.beta, wave.fit.f)
+        known = wave is not None and wave.tells_amplitude(self.misfit_max)
+        demand = abs(wave.fit.beta) if known else -1.0
         self._last = replace(fit, alpha=alpha, f=f, demand=demand)
         return self._last
 
@@ -519,7 +530,7 @@ class FaultSizer:
         wave2 = rec.waveform(surface, solid, alpha2, f2, onset, self.limits, self.noise_dof)
         if wave2 is None or not wave2.clipped:
             return None
-        here = math.inf if wave is None else wave.rss
-        if not wave2.rss < here - 2.0 * self.noise_dof * self.penalty:
+        here = math.inf if wave is None else wave.fit.rss
+        if not wave2.fit.rss < here - 2.0 * self.noise_dof * self.penalty:
             return None
         return alpha2, f2, wave2

@@ -90,12 +90,17 @@ def _target_base(u_h: np.ndarray, solid: bool) -> np.ndarray:
     return np.zeros_like(u_h) if solid else u_h
 
 
+def _target(t: np.ndarray, u_h: np.ndarray, solid: bool, beta: complex, f: float) -> np.ndarray:
+    """What the OFC asks of the surface at ``t``: ``base + Re(beta exp(j 2 pi f t))``."""
+    return _target_base(u_h, solid) + (beta * np.exp(2j * math.pi * f * t)).real
+
+
 def clipped(t: np.ndarray, u_h: np.ndarray, solid: bool, beta: complex, f: float,
             max_step: float, stop: float) -> bool:
     """Whether the surface could not follow the target ``base + Re(beta exp(j 2 pi f t))`` of
     the samples ``t``, starting on it: a step asks for more than ``max_step`` (rad, the rate
     limit times the step) or the target goes past the stops."""
-    target = _target_base(u_h, solid) + (beta * np.exp(2j * math.pi * f * t)).real
+    target = _target(t, u_h, solid, beta, f)
     return bool(np.any(np.abs(np.diff(target)) > max_step)
                 or np.any(np.abs(target) > stop))
 
@@ -106,7 +111,7 @@ def follow(t: np.ndarray, u_h: np.ndarray, solid: bool, beta: complex, f: float,
     exp(j 2 pi f t))`` (``base`` = ``u_h`` for a liquid OFC, 0 for a solid one) within
     ``max_step`` per step and ``+-stop``, from rest at ``u_h[0]``: the bank's
     :func:`gra_design.actuator.follow_target`, sample by sample."""
-    target = (_target_base(u_h, solid) + (beta * np.exp(2j * math.pi * f * t)).real).tolist()
+    target = _target(t, u_h, solid, beta, f).tolist()
     pos = float(u_h[0])
     hi, lo = stop, -stop
     path = []
@@ -162,8 +167,7 @@ def realised(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, beta: comp
 
 
 def fault_amplitude(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, alpha: complex,
-                    f: float, max_step: float, stop: float,
-                    guess: complex | None = None) -> tuple[float, complex] | None:
+                    f: float, max_step: float, stop: float) -> tuple[float, complex] | None:
     """The fault's own amplitude ``A`` whose clipped motion has the fundamental ``alpha`` over
     the record (module docstring), and the ``beta`` found (``|beta| = A``): the search's last
     iterate when it does not converge (the fundamental may be beyond what any ``A`` gives);
@@ -174,9 +178,8 @@ def fault_amplitude(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, alp
     t, u_h, start, solid, f, max_step, stop
         As for :func:`realised`.
     alpha : complex
-        The realised oscillation the fits estimated (``Re(alpha exp(j 2 pi f t))``, rad).
-    guess : complex, optional
-        Where to start the search (the previous estimate); default ``alpha``.
+        The realised oscillation the fits estimated (``Re(alpha exp(j 2 pi f t))``, rad); the
+        search starts from it.
 
     Returns
     -------
@@ -203,7 +206,7 @@ def fault_amplitude(t: np.ndarray, u_h: np.ndarray, start: int, solid: bool, alp
         return None
     if not clipped(t, u_h, solid, alpha, f, max_step, stop):
         return size, alpha  # the surface follows the target: the realised one is the fault's
-    beta = alpha if guess is None or not abs(guess) > 0.0 else complex(guess)
+    beta = alpha
     args = (t, u_h, start, solid)
     prev: tuple[float, float] | None = None  # (log A, log-magnitude error) of the last try
     slope = 1.0
